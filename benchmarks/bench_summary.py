@@ -12,7 +12,8 @@ from __future__ import annotations
 import argparse
 from collections import defaultdict
 
-from smsrs_plan.bench import read_runs, statistics
+from smsrs_plan.bench.runs import read_runs
+from smsrs_plan.bench.tables import statistics
 
 
 def main() -> None:

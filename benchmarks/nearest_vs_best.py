@@ -18,7 +18,7 @@ import warnings
 
 import numpy as np
 
-from smsrs_plan.plan import plan
+from smsrs_plan import plan
 
 
 def main() -> None:

@@ -18,8 +18,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from machine import describe_machine  # noqa: E402
 
-from smsrs_plan import compiled, load_case  # noqa: E402
-from smsrs_plan.fitness import build_fitness  # noqa: E402
+from smsrs_plan import load_case  # noqa: E402
+from smsrs_plan.model import compiled  # noqa: E402
+from smsrs_plan.model.fitness import build_fitness  # noqa: E402
 
 
 def rate(fitness, Q: np.ndarray, seconds: float) -> float:

@@ -14,15 +14,15 @@ import sys
 import warnings
 from pathlib import Path
 
-from .fileio import InputError
+from .model.files import InputError
 
 __all__ = ["main"]
 
 
 def _ik(args: argparse.Namespace) -> int:
-    from .cases import load_case
-    from .chain import load_chain
-    from .ik import describe, solve_ik
+    from .ik.solve import describe, solve_ik
+    from .model.cases import load_case
+    from .model.chain import load_chain
 
     chain = load_chain(args.chain) if args.chain else None
     case = load_case(args.case, chain)
@@ -36,8 +36,8 @@ def _ik(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from .bench import parse_algorithms, progress_to_stderr, run_bench, write_outputs
-    from .cases import load_case
+    from .bench.runs import parse_algorithms, progress_to_stderr, run_bench, write_outputs
+    from .model.cases import load_case
 
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise InputError(args.out, None, "--out must be a folder, and this is a file")
@@ -52,7 +52,7 @@ def _bench(args: argparse.Namespace) -> int:
                                 first_seed=args.first_seed, progress=progress_to_stderr)
     written = write_outputs(args.out, rows, histories)
     if args.plots:
-        from .bench_plots import plot_bench
+        from .bench.figures import plot_bench
         written += plot_bench(args.out)
     for path in written:
         print(path)
@@ -60,8 +60,8 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from .outputs import PLAN_FILES, plan_document, trajectory_csv, write_plan_files
-    from .plan import PlanningError, describe_plan, plan
+    from .planning.outputs import PLAN_FILES, plan_document, trajectory_csv, write_plan_files
+    from .planning.pipeline import PlanningError, describe_plan, plan
 
     out = Path(args.out) if args.out else Path("out") / f"{_stem(args.from_)}-to-{_stem(args.to)}"
     if out.exists() and not out.is_dir():
@@ -72,7 +72,7 @@ def _plan(args: argparse.Namespace) -> int:
     except PlanningError as err:
         print(f"smsrs-plan: no plan: {err}", file=sys.stderr)
         return 3
-    from .plots import configuration_figure, png_bytes, trajectory_figure  # matplotlib only here
+    from .planning.figures import configuration_figure, png_bytes, trajectory_figure  # matplotlib only here
 
     doc = plan_document(res)
     files = {"trajectory.csv": trajectory_csv(res),
@@ -124,7 +124,7 @@ _seed = _whole_number(0, "must not be negative")
 
 def _add_ik_options(parser: argparse.ArgumentParser, *, chain_default: str) -> None:
     """The options every command that solves an IK shares."""
-    from .ik import METHODS
+    from .search.registry import IK_METHODS as METHODS
 
     parser.add_argument("--chain", help=f"chain file or bundled name (default: {chain_default})")
     parser.add_argument("--method", default="fast", choices=METHODS, metavar="METHOD",
@@ -190,8 +190,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="iterations per run (default 1000, as in the paper)")
     bench.add_argument("--evaluations", type=_positive_int, default=None,
                        help="instead: the same number of fitness evaluations for every run")
-    bench.add_argument("--jobs", type=_positive_int, default=2,
-                       help="worker processes (default 2)")
+    bench.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1,
+                       help="worker processes (default: the machine's CPU count)")
     bench.add_argument("--out", default="out/bench", help="output folder (default out/bench)")
     bench.add_argument("--no-plots", dest="plots", action="store_false",
                        help="skip the PNG figures")

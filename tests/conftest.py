@@ -1,18 +1,18 @@
+"""Fixtures shared by every test folder (tests/<subpackage>/ mirrors smsrs_plan/<subpackage>/)."""
+
+import os
+import subprocess
 import sys
 import warnings
-from pathlib import Path
 
+import numpy as np
 import pytest
-
-ROOT = Path(__file__).resolve().parent.parent
-DATA = Path(__file__).resolve().parent / "data"
 
 
 @pytest.fixture(scope="session", autouse=True)
 def _private_compile_cache(tmp_path_factory):
     """Compiled fitness libraries go to a folder of this test session, not the user's cache
     (subprocesses started by the tests inherit it)."""
-    import os
     old = os.environ.get("SMSRS_PLAN_CACHE")
     os.environ["SMSRS_PLAN_CACHE"] = str(tmp_path_factory.mktemp("compile-cache"))
     yield
@@ -22,13 +22,7 @@ def _private_compile_cache(tmp_path_factory):
         os.environ["SMSRS_PLAN_CACHE"] = old
 
 
-@pytest.fixture(scope="session")
-def chain():
-    from smsrs_plan import load_chain
-    return load_chain("smsrs9")
-
-
-def load_quiet(name, chain=None):
+def _load_quiet(name, chain=None):
     """load_case without the SO(3)-projection warnings the paper's printed targets trigger."""
     from smsrs_plan import load_case
     with warnings.catch_warnings():
@@ -37,11 +31,59 @@ def load_quiet(name, chain=None):
 
 
 @pytest.fixture(scope="session")
+def load_quiet():
+    return _load_quiet
+
+
+@pytest.fixture(scope="session")
+def chain():
+    from smsrs_plan import load_chain
+    return load_chain("smsrs9")
+
+
+@pytest.fixture(scope="session")
 def cases(chain):
-    return {name: load_quiet(name, chain) for name in ("case1", "case2", "case3", "contact")}
+    return {name: _load_quiet(name, chain) for name in ("case1", "case2", "case3", "contact")}
 
 
-def run_cli(*args, cwd=None):
-    import subprocess
-    return subprocess.run([sys.executable, "-m", "smsrs_plan.cli", *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd)
+@pytest.fixture(scope="session")
+def run_cli():
+    """``run_cli(*args, cwd=None)``: the command line as a separate process."""
+    def run(*args, cwd=None):
+        return subprocess.run([sys.executable, "-m", "smsrs_plan.cli", *map(str, args)],
+                              capture_output=True, text=True, cwd=cwd)
+    return run
+
+
+@pytest.fixture(scope="session")
+def single_joint_duration():
+    """The time-optimal rest-to-rest duration of one joint alone (1-DoF ruckig)."""
+    from ruckig import InputParameter, Ruckig, Trajectory
+
+    def duration(q0, q1, v, a, j):
+        inp = InputParameter(1)
+        inp.current_position, inp.target_position = [q0], [q1]
+        inp.current_velocity = inp.current_acceleration = [0.0]
+        inp.target_velocity = inp.target_acceleration = [0.0]
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
+        traj = Trajectory(1)
+        Ruckig(1).calculate(inp, traj)
+        return traj.duration
+    return duration
+
+
+@pytest.fixture(scope="session")
+def assert_within_limits():
+    """Sampled values and finite differences (mean values over each step) against the limits."""
+    def check(tr, chain, rel=1e-9):
+        v, a, j = chain.velocity_max_rad_s, chain.acceleration_max_rad_s2, chain.jerk_max_rad_s3
+        dt = np.diff(tr.t_s)[:, None]
+        assert np.all(dt > 0)
+        assert np.all(tr.q_rad >= chain.q_min_rad - 1e-12)
+        assert np.all(tr.q_rad <= chain.q_max_rad + 1e-12)
+        assert np.all(np.abs(tr.qd_rad_s) <= v * (1 + rel))
+        assert np.all(np.abs(tr.qdd_rad_s2) <= a * (1 + rel))
+        assert np.all(np.abs(np.diff(tr.q_rad, axis=0)) / dt <= v * (1 + rel) + 1e-12)
+        assert np.all(np.abs(np.diff(tr.qd_rad_s, axis=0)) / dt <= a * (1 + rel) + 1e-12)
+        assert np.all(np.abs(np.diff(tr.qdd_rad_s2, axis=0)) / dt <= j * (1 + rel) + 1e-9)
+    return check

@@ -1,0 +1,199 @@
+"""Figures of the benchmark, like the paper's Figs. 5-8 (matplotlib's object API, PNG files).
+
+No pyplot and no global backend change: each figure is a ``matplotlib.figure.Figure`` drawn on
+an Agg canvas.
+
+- :func:`convergence_figure`: log10 of the best fitness against iterations or evaluations, for
+  each algorithm the best of its runs (Fig. 5: PSO variants in one panel, the others in another);
+- :func:`segments_figure`: SHCP's best run with the iterations where CMA-ES ran shaded, beside
+  LIW-PSO and CMA-ES alone (Fig. 8);
+- :func:`configurations_figure`: final configurations in 3D, modules as cubes in the base frame
+  Σ_b (Figs. 6-7);
+- :func:`plot_bench`: all of them from a bench output folder (``runs.csv``, ``history_*.npz``).
+"""
+
+from __future__ import annotations
+
+import io
+import itertools
+import os
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from ..model.cases import load_case
+from ..model.chain import Chain, load_chain
+from ..model.files import write_atomic
+from ..model.kinematics import module_poses
+from ..search.registry import GLOBAL_METHODS, label
+from .runs import load_histories, read_runs
+
+__all__ = ["PSO_VARIANTS", "best_runs", "convergence_figure", "segments_figure",
+           "configurations_figure", "plot_bench"]
+
+# the left panel of Fig. 5: SHCP and the variants of the particle swarm
+PSO_VARIANTS = ("shcp",) + tuple(m.name for m in GLOBAL_METHODS.values() if m.family == "pso")
+_FLOOR = 1e-17  # log10 of an exact zero is drawn at this level
+
+
+def best_runs(histories: dict) -> dict[str, dict]:
+    """Per algorithm, the history of its run with the lowest final best fitness."""
+    out: dict[str, dict] = {}
+    for (algorithm, _seed), h in sorted(histories.items()):
+        if algorithm not in out or h["best_f"][-1] < out[algorithm]["best_f"][-1]:
+            out[algorithm] = h
+    return out
+
+
+def _log10(f: np.ndarray) -> np.ndarray:
+    return np.log10(np.maximum(np.asarray(f, float), _FLOOR))
+
+
+def convergence_figure(histories: dict, *, case: str, x: str = "iteration") -> Figure:
+    """Fig. 5 for one case: ``x`` is ``"iteration"`` or ``"evaluations"``."""
+    best = {a: h for a, h in best_runs(histories).items() if "+" not in a}  # + IPOPT: same curve
+    groups = [[a for a in PSO_VARIANTS if a in best],
+              ["shcp"] + [a for a in best if a not in PSO_VARIANTS]]
+    groups = [g for g in groups if any(a in best for a in g)]
+    fig = Figure(figsize=(6.5 * len(groups), 4.6))
+    axes = fig.subplots(1, len(groups), squeeze=False)
+    colors = matplotlib.colormaps["tab10"].colors
+    for ax, group, title in zip(axes[0], groups, ["SHCP and PSO variants",
+                                                  "SHCP, meta-heuristics and hybrids"]):
+        styles = itertools.cycle(["--", "-.", ":", "-"])
+        for k, algorithm in enumerate(a for a in group if a in best):
+            h = best[algorithm]
+            xs = np.arange(1, h["best_f"].size + 1) if x == "iteration" else h["nfev"]
+            if algorithm == "shcp":
+                style = {"color": "black", "lw": 2.4, "ls": "-"}
+            else:
+                style = {"color": colors[k % 10], "lw": 1.3, "ls": next(styles)}
+            ax.plot(xs, _log10(h["best_f"]), label=label(algorithm), **style)
+        if x == "iteration":
+            ax.set_xlabel("iteration")
+        else:  # populations differ by up to 20x (CMA-ES 13, DE 240): a log axis shows them all
+            ax.set_xscale("log")
+            ax.set_xlabel("fitness evaluations (log scale)")
+        ax.set_ylabel("log10 best fitness")
+        ax.set_title(f"{case}: {title}")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    return fig
+
+
+def segments_figure(histories: dict, *, case: str) -> Figure:
+    """Fig. 8 for one case: SHCP's best run, CMA-ES segments shaded, with LIW-PSO and CMA-ES."""
+    best = best_runs(histories)
+    fig = Figure(figsize=(7.5, 4.6))
+    ax = fig.subplots()
+    h = best["shcp"]
+    running = np.asarray(h["algorithm"]).astype(str)
+    starts = np.flatnonzero(np.r_[True, running[1:] != running[:-1]])
+    ends = np.r_[starts[1:], running.size]
+    label = "SHCP runs CMA-ES"
+    for s, e in zip(starts, ends):
+        if running[s] == "cma":
+            ax.axvspan(s + 0.5, e + 0.5, color="tab:orange", alpha=0.18, label=label)
+            label = None  # one legend entry for all the segments
+    for algorithm, style in (("pso", "--"), ("cma", ":")):
+        if algorithm in best:
+            ax.plot(np.arange(1, best[algorithm]["best_f"].size + 1),
+                    _log10(best[algorithm]["best_f"]), style, label=label(algorithm))
+    ax.plot(np.arange(1, h["best_f"].size + 1), _log10(h["best_f"]), "k-", lw=2, label="SHCP")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("log10 best fitness")
+    ax.set_title(f"{case}: SHCP's segments (shaded: CMA-ES, else LIW-PSO)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+_CUBE_EDGES = [(0, 1), (1, 3), (3, 2), (2, 0), (4, 5), (5, 7), (7, 6), (6, 4),
+               (0, 4), (1, 5), (2, 6), (3, 7)]
+
+
+def _draw_chain(ax, chain: Chain, q_rad: np.ndarray, *, color, label: str,
+                task_modules: set[str]) -> None:
+    T = module_poses(chain, q_rad)
+    names = chain.module_names
+    index = {n: i for i, n in enumerate(names)}
+    for side in ("a", "b"):
+        path = [index["base"]] + [i for i, m in enumerate(chain.modules) if m.side == side]
+        ax.plot(*T[path, :3, 3].T, "-", color=color, lw=1.5)
+    corners = np.array(list(itertools.product((-1, 1), repeat=3)), float)
+    for i, module in enumerate(chain.modules):
+        half = module.radius_m / np.sqrt(3.0)  # the sphere's radius is half the body diagonal
+        pts = T[i, :3, 3] + (half * corners) @ T[i, :3, :3].T
+        lw = 2.0 if module.name in task_modules else 0.6
+        for a, b in _CUBE_EDGES:
+            ax.plot(*pts[[a, b]].T, color=color, lw=lw)
+    ax.plot([], [], color=color, label=label)
+
+
+def configurations_figure(chain: Chain, configurations: list[tuple[str, np.ndarray]], *,
+                          title: str, task_modules: set[str] = frozenset()) -> Figure:
+    """Figs. 6-7: the chain at each ``(label, q_rad)`` in Σ_b; task modules drawn bold."""
+    fig = Figure(figsize=(6.5, 6))
+    ax = fig.add_subplot(projection="3d")
+    colors = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
+    allp = []
+    for (label, q), color in zip(configurations, itertools.cycle(colors)):
+        _draw_chain(ax, chain, q, color=color, label=label, task_modules=set(task_modules))
+        allp.append(module_poses(chain, q)[:, :3, 3])
+    P = np.vstack(allp)
+    centre, half = P.mean(axis=0), 0.6 + np.max(np.ptp(P, axis=0)) / 2
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_xlabel("x_b (m)")
+    ax.set_ylabel("y_b (m)")
+    ax.set_zlabel("z_b (m)")
+    ax.set_title(title)
+    ax.legend(fontsize=8, loc="upper left")
+    return fig
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    FigureCanvasAgg(fig)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    write_atomic(path, buf.getvalue())
+    return path
+
+
+def plot_bench(out: str | os.PathLike, *, n_configurations: int = 4) -> list[Path]:
+    """Write every figure of a bench output folder into it; returns the PNG paths."""
+    out = Path(out)
+    rows = read_runs(out / "runs.csv")
+    written = []
+    for case in dict.fromkeys(r["case"] for r in rows):
+        npz = out / f"history_{case}.npz"
+        histories = load_histories(npz) if npz.is_file() else {}
+        if any("+" not in a for a, _ in histories):  # + IPOPT runs repeat their algorithm's curve
+            for x in ("iteration", "evaluations"):
+                written.append(_save(convergence_figure(histories, case=case, x=x),
+                                     out / f"convergence_{case}_{x}.png"))
+            if any(a == "shcp" for a, _ in histories):
+                written.append(_save(segments_figure(histories, case=case),
+                                     out / f"shcp_segments_{case}.png"))
+        case_obj = load_case(case)
+        chain = load_chain(case_obj.chain)
+        best: dict[str, dict] = {}
+        for r in rows:
+            if r["case"] == case and (r["algorithm"] not in best or
+                                      r["best_fitness"] < best[r["algorithm"]]["best_fitness"]):
+                best[r["algorithm"]] = r
+        chosen = sorted(best.values(), key=lambda r: r["best_fitness"])[:n_configurations]
+        configs = [(f"{r['label']} (f = {r['best_fitness']:.2e})",
+                    np.radians([float(v) for v in r["q_deg"].split()])) for r in chosen]
+        tasks = {t.module for t in case_obj.targets}
+        written.append(_save(configurations_figure(chain, configs, task_modules=tasks,
+                                                   title=f"{case}: best configurations"),
+                             out / f"configurations_{case}.png"))
+    return written

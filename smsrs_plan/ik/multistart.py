@@ -1,0 +1,186 @@
+"""Fast multistart IK: screen basins with a cheap least-squares IPOPT, polish only the best.
+
+The global stage of the paper (SHCP) spends tens of thousands of fitness evaluations to find a
+basin that IPOPT then polishes. Measured on case2 (40 uniform starts): the value a loose
+least-squares solve reaches identifies the basin — every start whose least-squares value was
+the lowest seen (1.5757e-3) polished to the best known paper fitness 2.751830e-3, and no other
+did (20 of the 40 starts). So :func:`multistart` does, from seeded starts inside the joint
+limits (alternately the best diverse points of a sampled population and fresh uniform points):
+
+1. a loose least-squares solve (``SCREEN_OPTIONS``); a start already at ``ftol`` ends the search;
+   a start whose least-squares value is near zero (the task is met there) is polished at once;
+2. stop screening, once ``min_starts`` starts are screened, as soon as the lowest least-squares
+   value has been reached from ``confirm`` starts (relative spread ``confirm_rtol``); or after
+   ``max_starts`` starts, or at ``time_budget_s``;
+3. polish (``polish.polish``, its later stages with ``POLISH_OPTIONS``) the ``n_candidates``
+   lowest distinct basins; return the best point by the paper fitness.
+
+Restart when stuck: after ``min_starts`` independent starts, every other start takes the best
+least-squares point so far and draws afresh only the joints between the two modules of one
+pair that still carries a residual (chosen at random among them): the other pairs keep their
+solved sub-chains. Only independent starts count towards ``confirm`` and ``min_starts``.
+
+IPOPT runs with exact Hessians (CasADi) and its default linear solver MUMPS: SPRAL, the other
+one in this CasADi build (no HSL ma27/ma57), measured 4x slower on case2 (CPU median 0.875 s
+against 0.198 s, 10 seeds). Each polish stage starts from the point the previous one reached.
+
+``min_starts`` guards against a poor basin reached twice first: on case2 about half of the
+starts land in the best basin, so 8 starts all miss it with probability 0.5⁸ ≈ 0.4 %; with
+``min_starts=1`` 4 of 60 seeds stopped in a poor basin (measured).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from scipy.optimize import OptimizeResult
+
+from ..model.fitness import Fitness, pair_terms
+from .polish import least_squares, polish
+
+__all__ = ["MultistartResult", "multistart", "SCREEN_OPTIONS", "POLISH_OPTIONS"]
+
+# chosen by measurement (benchmarks/paper_cases_fast.py, random_targets.py): IPOPT's tol stays
+# tight (a zero-residual start converges to ~1e-15 in the same solve: no second solver to build,
+# ~50 ms per new task structure) while a basin with a residual stops 5 iterations after the
+# 1e-6 "acceptable" level. Measured: case2 median IPOPT iterations (10 seeds) 351 with tol 1e-8
+# screens, 388 with these (583 with acceptable_iter 15); the first 20 random targets' median
+# wall time 151 ms with tol 1e-8 screens (two solvers built per task), 60-78 ms with these.
+SCREEN_OPTIONS = {"acceptable_tol": 1e-6, "acceptable_iter": 5, "max_iter": 80}
+# the polish of a basin with a residual: measured on case2 from 8 screened points, tol 1e-10
+# reaches the same fitness (2.7518305e-3) in 7-24 exact-position iterations, the default
+# tol 1e-16 in 42-156
+POLISH_OPTIONS = {"tol": 1e-10}
+ZERO_RESIDUAL = 1e-12  # a least-squares value below this: the task is met there, polish now
+
+
+class MultistartResult(OptimizeResult):
+    """``x`` (joint angles, rad), ``fun`` (paper fitness), ``nstarts`` (screened starts),
+    ``screen`` (per start: least-squares value, paper fitness, IPOPT iterations),
+    ``polish_stages`` (per polished candidate), ``ipopt_iterations``, ``message``,
+    ``timing_s`` (``screen``, ``polish``)."""
+
+
+def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_starts: int = 40,
+               min_starts: int = 8, confirm: int = 2, confirm_rtol: float = 1e-3,
+               n_candidates: int = 1, n_sample: int = 1024, min_distance_rad: float = 0.3,
+               time_budget_s: float | None = None, screen_options: dict | None = None,
+               ipopt_options: dict | None = None) -> MultistartResult:
+    """Multistart least-squares screening + IPOPT polish of the best basins (see module doc).
+
+    ``time_budget_s``: wall time after which no new start is screened (the polish of the
+    candidates found so far still runs, so the total may exceed it by one polish).
+    ``n_sample``: uniform points evaluated by the paper fitness (one ``fitness.batch`` call);
+    every other start is the next best of them that is more than ``min_distance_rad`` (max
+    norm) from the sampled starts already used, the others are fresh uniform points.
+    """
+    t0 = time.perf_counter()
+    rng = np.random.default_rng([seed, 2])
+    lo, hi = fitness.lower_rad, fitness.upper_rad
+    options = {**(ipopt_options or {}), **SCREEN_OPTIONS, **(screen_options or {})}
+    screened: list[tuple[float, np.ndarray]] = []
+    log, stages, iterations = [], [], 0
+    best_q, best_f, message = None, math.inf, ""
+
+    def consider(q: np.ndarray, f: float) -> None:
+        nonlocal best_q, best_f
+        if f < best_f:
+            best_q, best_f = q, f
+
+    starts = _starts(fitness, rng, n_sample, min_distance_rad)
+    paths = [fitness.model.kin.joints_between(i, j) for i, j in fitness.model.pair_modules]
+    best_ls: tuple[float, np.ndarray] | None = None
+    for start in range(max_starts):
+        if time_budget_s is not None and start > 0 and time.perf_counter() - t0 > time_budget_s:
+            message = f"time budget {time_budget_s:g} s reached"
+            break
+        mutate = len(screened) >= min_starts and start % 2 == 1 and best_ls is not None
+        x0 = redraw_residual_pair(fitness, best_ls[1], paths, rng) if mutate else next(starts)
+        q, info = least_squares(fitness, x0, ipopt_options=options)
+        f = fitness(q)
+        iterations += info["iterations"]
+        log.append({"least_squares": info["objective"], "fitness": f,
+                    "iterations": info["iterations"], "restart": mutate})
+        if best_ls is None or info["objective"] < best_ls[0]:
+            best_ls = (info["objective"], q)
+        consider(q, f)
+        if best_f <= ftol:
+            message = "fitness tolerance reached"
+            break
+        if info["objective"] < ZERO_RESIDUAL:
+            res = polish(fitness, q, ftol=ftol, ipopt_options=ipopt_options,
+                         epigraph_after_exact=False)
+            stages.append(res.stages)
+            iterations += sum(s["iterations"] for s in res.stages)
+            consider(res.x, res.fun)
+            if best_f <= ftol:
+                message = "fitness tolerance reached"
+                break
+        if mutate:
+            continue
+        screened.append((info["objective"], q))
+        lowest = min(v for v, _ in screened)
+        if len(screened) >= min_starts and \
+                sum(v <= lowest * (1 + confirm_rtol) + 1e-300 for v, _ in screened) >= confirm:
+            message = f"lowest least-squares basin reached from {confirm} starts"
+            break
+    else:
+        message = f"{max_starts} starts screened"
+    t_screen = time.perf_counter() - t0
+    if best_f > ftol:
+        candidates = screened + ([best_ls] if best_ls is not None else [])
+        for q in _distinct_basins(candidates, n_candidates, confirm_rtol):
+            res = polish(fitness, q, ftol=ftol, ipopt_options={**POLISH_OPTIONS,
+                                                               **(ipopt_options or {})},
+                         epigraph_after_exact=False, least_squares_first=False)
+            stages.append(res.stages)
+            iterations += sum(s["iterations"] for s in res.stages)
+            consider(res.x, res.fun)
+            if best_f <= ftol:
+                break
+    return MultistartResult(x=best_q, fun=best_f, nstarts=len(log), screen=log,
+                            polish_stages=stages, ipopt_iterations=iterations,
+                            success=best_f <= ftol, message=message,
+                            timing_s={"screen": t_screen,
+                                      "polish": time.perf_counter() - t0 - t_screen})
+
+
+def redraw_residual_pair(fitness: Fitness, q: np.ndarray, paths: list[np.ndarray],
+                          rng: np.random.Generator) -> np.ndarray:
+    """``q`` with the joints of one residual-carrying pair (random among them) drawn afresh."""
+    terms = pair_terms(fitness, q)
+    residual = np.flatnonzero(terms >= 0.01 * terms.sum()) if terms.sum() > 0 else np.arange(len(paths))
+    joints = paths[int(rng.choice(residual))]
+    x = np.array(q, dtype=float)
+    lo, hi = fitness.lower_rad[joints], fitness.upper_rad[joints]
+    x[joints] = lo + (hi - lo) * rng.random(joints.size)
+    return x
+
+
+def _starts(fitness: Fitness, rng: np.random.Generator, n_sample: int, min_distance_rad: float):
+    """Start points: the best diverse of ``n_sample`` uniform points, alternating with uniform."""
+    lo, hi = fitness.lower_rad, fitness.upper_rad
+    pool = lo + (hi - lo) * rng.random((n_sample, lo.size))
+    order = iter(np.argsort(fitness.batch(pool), kind="stable")) if n_sample else iter(())
+    used: list[np.ndarray] = []
+    while True:
+        for i in order:
+            if all(np.max(np.abs(pool[i] - u)) > min_distance_rad for u in used):
+                used.append(pool[i])
+                yield pool[i]
+                break
+        yield lo + (hi - lo) * rng.random(lo.size)
+
+
+def _distinct_basins(screened: list[tuple[float, np.ndarray]], count: int,
+                     rtol: float) -> list[np.ndarray]:
+    """The points of the ``count`` lowest least-squares values that differ by more than rtol."""
+    chosen: list[tuple[float, np.ndarray]] = []
+    for value, q in sorted(screened, key=lambda item: item[0]):
+        if len(chosen) >= count:
+            break
+        if all(abs(value - v) > rtol * max(abs(v), 1e-300) for v, _ in chosen):
+            chosen.append((value, q))
+    return [q for _, q in chosen]

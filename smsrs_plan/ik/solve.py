@@ -1,0 +1,299 @@
+"""Inverse kinematics with self-collision avoidance: ``solve_ik``, global search + IPOPT polish.
+
+    >>> from smsrs_plan import load_case, solve_ik
+    >>> res = solve_ik(load_case("case1"), seed=0)
+    >>> res.fitness, res.collision_free, res.q_rad
+
+Methods (:data:`METHODS`, from :mod:`smsrs_plan.search.registry`): ``"shcp"`` and the other
+algorithms of the paper's comparison (``"pso"`` is LIW-PSO, ``"cma"`` CMA-ES, ``"de"``,
+``"gwo"`` ...): global search alone, the paper's fitness;
+``"<global>+ipopt"`` (the global search, then the IPOPT polish of its best and of other diverse
+points of its final population, then of uniform random starts while no start has reached
+``ftol``); ``"ipopt"`` (the polish from uniform random starts alone); ``"fast"``
+(:func:`smsrs_plan.ik.multistart.multistart`: least-squares screening of seeded starts, polish of the lowest basin).
+
+Every result says whether the target was ``reached`` (paper fitness ≤ ``reached_tol``) and, for
+the answer it gives, which pairs carry the residual and which constraints are active (joints at
+a limit, module pairs in contact).
+
+On case2 the paper fitness has several local minima (9.8e-3, 1.8e-2, 0.30, 0.31 ... above the
+best known 2.7518e-3) and a converged swarm sits in one basin: the random starts are the
+restarts that get it out (measured: 14 of 40 random starts reach the best basin).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import numpy as np
+from scipy.optimize import OptimizeResult
+
+from ..model.cases import Case, load_case
+from ..model.chain import Chain, load_chain
+from ..model.fitness import Fitness, build_fitness, pair_errors
+from ..search.registry import GLOBAL_METHODS, IK_METHODS as METHODS
+from .multistart import multistart
+from .polish import polish
+
+__all__ = ["IKResult", "solve_ik", "solve_fitness", "default_compiled", "result_at", "METHODS",
+           "describe"]
+
+REACHED_TOL = 1e-10        # default: a paper fitness at most this counts as the target reached
+AT_LIMIT_TOL_RAD = 1e-6    # a joint this close to a limit has that limit active
+CONTACT_TOL_M = 1e-5       # module pairs with a gap below this are in contact
+RESIDUAL_SHARE = 0.01      # pairs carrying at least this share of f_pose are named as residual
+
+
+class IKResult(OptimizeResult):
+    """The answer of :func:`solve_ik` (attribute access, like ``scipy.optimize.OptimizeResult``).
+
+    - ``q_rad``: joint angles, radians, joint-vector order (docs/design.md); ``joint_names``
+    - ``fitness`` (Eq. 19), ``f_pose`` (Eq. 16), ``f_ca`` (Eq. 18)
+    - ``pairs``: per task pair ``from``, ``to``, ``position_error_m`` (in the ``from`` module's
+      frame), ``attitude_error_deg``
+    - ``collision_free``, ``min_clearance_m`` (smallest gap between two bounding spheres)
+    - ``evaluations`` (fitness evaluations of the global stage), ``ipopt_iterations``
+    - ``timing_s``: ``global``, ``polish``, ``total`` (wall time, seconds)
+    - ``history``: the global stage's convergence history (see ``search.SearchResult``); for
+      ``"fast"`` ``{"screen": [...]}``, per screened start its least-squares value, fitness and
+      IPOPT iterations; ``polish_stages``: what each IPOPT stage reached
+    - ``success``: reached and collision-free (an unreachable target comes back as its best
+      compromise, never as a success); ``message``, ``case``, ``method``, ``seed``
+    - ``reached`` (fitness ≤ ``reached_tol``); ``residual_pairs`` (when not reached: the pairs
+      carrying ≥ 1 % of f_pose, largest first, with their ``share``); ``active_joint_limits``
+      (joint name, ``min``/``max``, q_deg); ``contacts`` (module pairs whose bounding spheres
+      touch: gap < CONTACT_TOL_M, or overlap)
+    """
+
+    def to_json_dict(self) -> dict:
+        """The ``smsrs-plan ik --json`` object: degrees and metres, joint-vector order (docs/design.md)."""
+        return {
+            "case": self.case, "method": self.method, "seed": self.seed,
+            "error_kind": self.error_kind,
+            "joint_names": list(self.joint_names),
+            "q_deg": [float(v) for v in np.degrees(self.q_rad)],
+            "fitness": self.fitness, "pose_error": self.f_pose, "collision_penalty": self.f_ca,
+            "collision_free": self.collision_free, "min_clearance_m": self.min_clearance_m,
+            "pairs": self.pairs, "evaluations": int(self.evaluations),
+            "ipopt_iterations": int(self.ipopt_iterations),
+            "timing_s": dict(self.timing_s), "success": self.success, "message": self.message,
+            "reached": self.reached, "reached_tol": self.reached_tol,
+            "residual_pairs": self.residual_pairs, "active_joint_limits": self.active_joint_limits,
+            "contacts": self.contacts,
+        }
+
+
+def _as_case_and_chain(case: Case | str | os.PathLike, chain: Chain | str | os.PathLike | None):
+    if chain is not None and not isinstance(chain, Chain):
+        chain = load_chain(chain)
+    if not isinstance(case, Case):
+        case = load_case(case, chain)
+    return case, chain or load_chain(case.chain)
+
+
+def _diverse_starts(xs: np.ndarray, fs: np.ndarray, first: np.ndarray, count: int,
+                    min_distance_rad: float) -> list[np.ndarray]:
+    """``first``, then the best of ``xs`` that differ from every chosen one by > min_distance."""
+    chosen = [np.asarray(first, float)]
+    for i in np.argsort(fs, kind="stable"):
+        if len(chosen) >= count:
+            break
+        if not np.isfinite(fs[i]):
+            continue
+        if all(np.max(np.abs(xs[i] - c)) > min_distance_rad for c in chosen):
+            chosen.append(xs[i])
+    return chosen
+
+
+def solve_ik(case: Case | str | os.PathLike, chain: Chain | str | os.PathLike | None = None, *,
+             method: str = "fast", seed: int = 0, iterations: int = 1000,
+             ftol: float = 1e-14, n_polish: int = 6, n_starts: int = 10,
+             global_options: dict | None = None, ipopt_options: dict | None = None,
+             reached_tol: float = REACHED_TOL, time_budget_s: float | None = None,
+             compiled: bool | None = None) -> IKResult:
+    """Solve the inverse kinematics of ``case`` on ``chain`` (default: the chain the case names).
+
+    Parameters
+    ----------
+    method : one of :data:`METHODS`; default ``"fast"`` (the paper's pipeline is ``"shcp+ipopt"``).
+    seed : every random choice derives from it; the same seed gives the same result.
+    iterations : iterations of the global search (the paper uses 1000).
+    ftol : once a polished point has a paper fitness ≤ ftol no further start is polished. The
+        global stage spends all its ``iterations`` (as in the paper); to stop it early at a
+        tolerance pass ``global_options={"ftol": ...}``.
+    n_polish : with ``+ipopt``, how many diverse points of the final population are polished.
+    n_starts : with ``+ipopt`` and ``ipopt``, how many uniform random starts are polished
+        (after the population's points; skipped once a point reaches ftol).
+    global_options : keyword options of the global algorithm (``smsrs_plan.search.shcp.shcp`` etc.).
+    ipopt_options : IPOPT options updating ``polish.IPOPT_OPTIONS``.
+    reached_tol : the result's ``reached`` is ``fitness <= reached_tol``.
+    time_budget_s : with ``"fast"``, no new start after this wall time (seconds). ``"fast"``
+        ignores ``iterations``, ``n_polish``, ``n_starts`` and ``global_options``.
+    compiled : evaluate the batched fitness as compiled C (``model.fitness.build_fitness``);
+        default :func:`default_compiled`.
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    t_start = time.perf_counter()
+    case, chain = _as_case_and_chain(case, chain)
+    fitness = build_fitness(case, chain,
+                            compiled=default_compiled(method) if compiled is None else compiled)
+    return solve_fitness(fitness, method=method, seed=seed, iterations=iterations, ftol=ftol,
+                         n_polish=n_polish, n_starts=n_starts, global_options=global_options,
+                         ipopt_options=ipopt_options, reached_tol=reached_tol,
+                         time_budget_s=time_budget_s, _t_start=t_start)
+
+
+def default_compiled(method: str) -> bool:
+    """Whether :func:`solve_ik` evaluates the batched fitness as compiled C for ``method``: yes
+    for the global methods, no for ``"fast"`` and ``"ipopt"``, which evaluate about a thousand
+    points (the VM does that in milliseconds; compiling a new task structure takes about half a
+    second, cached on disk afterwards)."""
+    return method not in ("fast", "ipopt")
+
+
+def solve_fitness(fitness: Fitness, *, method: str = "fast", seed: int = 0,
+                  iterations: int = 1000, ftol: float = 1e-14, n_polish: int = 6,
+                  n_starts: int = 10, global_options: dict | None = None,
+                  ipopt_options: dict | None = None, reached_tol: float = REACHED_TOL,
+                  time_budget_s: float | None = None, _t_start: float | None = None) -> IKResult:
+    """:func:`solve_ik` on a fitness already built (``model.fitness.build_fitness``): the same
+    options, for a caller that uses the same fitness afterwards (the planner)."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    t_start = time.perf_counter() if _t_start is None else _t_start
+    if method == "fast":
+        fast = multistart(fitness, seed=seed, ftol=ftol, time_budget_s=time_budget_s,
+                          ipopt_options=ipopt_options)
+        return _result(fitness, fast.x, method=method, seed=seed, evaluations=fitness.evaluations,
+                       ipopt_iterations=fast.ipopt_iterations, history={"screen": fast.screen},
+                       polish_stages=fast.polish_stages, reached_tol=reached_tol,
+                       timing_s={"global": fast.timing_s["screen"], "polish": fast.timing_s["polish"],
+                                 "total": time.perf_counter() - t_start})
+    global_name, _, polish_name = method.partition("+")
+    history, evaluations = None, 0
+    q, t_global = None, 0.0
+    starts: list[np.ndarray] = []
+    if global_name in GLOBAL_METHODS:
+        search = GLOBAL_METHODS[global_name].function(
+            fitness.batch, fitness.lower_rad, fitness.upper_rad, iterations=iterations,
+            seed=seed, **({"ftol": 0.0} | (global_options or {})))
+        q, history, evaluations = search.x, search.history, search.nfev
+        t_global = time.perf_counter() - t_start
+        if polish_name:
+            starts = _diverse_starts(search.population_x, search.population_f, q, n_polish, 0.05)
+    if polish_name or global_name == "ipopt":
+        # uniform random starts inside the joint limits (Eq. 20), their own seeded stream
+        rng = np.random.default_rng([seed, 1])
+        lo, hi = fitness.lower_rad, fitness.upper_rad
+        starts += [lo + (hi - lo) * rng.random(lo.size) for _ in range(n_starts)]
+    t_polish0 = time.perf_counter()
+    stages, ipopt_iterations = [], 0
+    best_f = fitness(q) if q is not None else math.inf
+    for x0 in starts:
+        res = polish(fitness, x0, ftol=ftol, ipopt_options=ipopt_options)
+        stages.append(res.stages)
+        ipopt_iterations += sum(s["iterations"] for s in res.stages)
+        if res.fun < best_f:
+            q, best_f = res.x, res.fun
+        if best_f <= ftol:
+            break
+    t_polish = time.perf_counter() - t_polish0 if starts else 0.0
+    return _result(fitness, q, method=method, seed=seed, evaluations=evaluations,
+                   ipopt_iterations=ipopt_iterations, history=history, polish_stages=stages,
+                   reached_tol=reached_tol, timing_s={"global": t_global, "polish": t_polish,
+                             "total": time.perf_counter() - t_start})
+
+
+# what result_at carries over from the result of another configuration of the same solve
+_CARRIED = ("method", "seed", "evaluations", "ipopt_iterations", "history", "polish_stages",
+            "timing_s")
+
+
+def result_at(fitness: Fitness, q_rad: np.ndarray, *, reached_tol: float | None = None,
+              base: IKResult | None = None, **extra) -> IKResult:
+    """The IKResult of joint angles ``q_rad`` (rad) for ``fitness``'s task: fitness, per-pair
+    errors, clearance, reached, success, message, all computed at ``q_rad``.
+
+    ``base``: an IKResult of the same solve whose method, seed, evaluations, IPOPT iterations,
+    history, polish stages, timing and reached_tol are carried over; ``extra`` fields replace
+    them. For a solution chosen after :func:`solve_ik` (e.g. the nearest of equally good ones).
+    """
+    carried = {k: base[k] for k in _CARRIED if k in base} if base is not None else {}
+    if reached_tol is None:
+        reached_tol = base.reached_tol if base is not None else REACHED_TOL
+    return _result(fitness, q_rad, reached_tol=reached_tol, **{**carried, **extra})
+
+
+def _result(fitness: Fitness, q: np.ndarray, *, reached_tol: float, **extra) -> IKResult:
+    f, f_pose, f_ca = fitness.terms(q)
+    clearance = fitness.clearances_m(q)
+    collision_free = bool(np.all(clearance > 0))
+    finite = bool(np.isfinite(f))
+    reached = bool(finite and f <= reached_tol)
+    pairs = pair_errors(fitness, q)
+    residual = [] if reached or f_pose <= 0 else sorted(
+        ({"from": p["from"], "to": p["to"], "fitness": p["fitness"], "share": p["fitness"] / f_pose}
+         for p in pairs if p["fitness"] >= RESIDUAL_SHARE * f_pose),
+        key=lambda p: -p["fitness"])
+    message = ("collision-free solution found" if collision_free else
+               "no collision-free configuration found: modules overlap")
+    if not reached:
+        where = ", ".join(p["from"] + " -> " + p["to"] for p in residual) or "the collision penalty"
+        message += (f"; target not reached (fitness {f:.3e} > {reached_tol:g}): best compromise, "
+                    f"residual in {where}")
+    return IKResult(
+        q_rad=np.asarray(q, float), joint_names=fitness.chain.joint_names, fitness=f,
+        f_pose=f_pose, f_ca=f_ca, pairs=pairs, collision_free=collision_free,
+        min_clearance_m=float(np.min(clearance)), success=collision_free and reached,
+        message=message, case=fitness.case.name, error_kind=fitness.case.error,
+        reached=reached, reached_tol=reached_tol, residual_pairs=residual,
+        active_joint_limits=_active_joint_limits(fitness.chain, q),
+        contacts=_contacts(fitness, clearance), **extra)
+
+
+def _active_joint_limits(chain: Chain, q: np.ndarray) -> list[dict]:
+    """Joints within AT_LIMIT_TOL_RAD of a limit: name, which limit, angle in degrees."""
+    out = []
+    for name, value, lo, hi in zip(chain.joint_names, q, chain.q_min_rad, chain.q_max_rad):
+        for bound, limit in (("min", lo), ("max", hi)):
+            if abs(value - limit) <= AT_LIMIT_TOL_RAD:
+                out.append({"joint": name, "limit": bound, "q_deg": math.degrees(value)})
+    return out
+
+
+def _contacts(fitness: Fitness, clearance_m: np.ndarray) -> list[dict]:
+    """Module pairs whose bounding spheres touch (gap < CONTACT_TOL_M) or overlap."""
+    names = fitness.chain.module_names
+    return [{"modules": [names[i], names[j]], "clearance_m": float(c)}
+            for (i, j), c in zip(fitness.model.module_pairs, clearance_m) if c < CONTACT_TOL_M]
+
+
+def describe(res: IKResult) -> str:
+    """A readable table of an IK result: per pair errors, fitness, clearance, time."""
+    lines = [f"case {res.case} ({res.error_kind}), method {res.method}, seed {res.seed}",
+             f"{'pair':<14}{'position error':>18}{'attitude error':>18}",
+             f"{'':<14}{'mm':>18}{'deg':>18}"]
+    for p in res.pairs:
+        lines.append(f"{p['from'] + ' -> ' + p['to']:<14}{p['position_error_m'] * 1e3:>18.6g}"
+                     f"{p['attitude_error_deg']:>18.6g}")
+    t = res.timing_s
+    lines += [f"fitness {res.fitness:.6e}  (f_pose {res.f_pose:.6e}, f_ca {res.f_ca:g})",
+              f"collision-free: {'yes' if res.collision_free else 'NO'}, "
+              f"min clearance {res.min_clearance_m * 1e3:.3f} mm",
+              f"evaluations {res.evaluations}, IPOPT iterations {res.ipopt_iterations}",
+              f"time {t['total']:.2f} s (global {t['global']:.2f} s, polish {t['polish']:.2f} s)",
+              f"target reached: {'yes' if res.reached else 'NO'} "
+              f"(fitness {'<=' if res.reached else '>'} {res.reached_tol:g})"]
+    if not res.reached:
+        lines += [f"residual: {p['from']} -> {p['to']} {p['fitness']:.3e} ({p['share']:.0%})"
+                  for p in res.residual_pairs]
+    lines += [f"active joint limits: " + (", ".join(f"{a['joint']} at {a['limit']} "
+                                                  f"({a['q_deg']:g} deg)"
+                                                  for a in res.active_joint_limits) or "none"),
+              f"modules in contact: " + (", ".join(f"{c['modules'][0]}-{c['modules'][1]}"
+                                                  for c in res.contacts) or "none"),
+              res.message]
+    return "\n".join(lines)

@@ -1,0 +1,218 @@
+"""Tasks (case files) and joint states (state files), read and checked.
+
+A case names task modules and the desired inertial pose ``^I T`` of each; only the relative
+poses between task modules matter (the satellite floats free). See docs/design.md, "Tasks".
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .chain import Chain, load_chain
+from .files import Fields, InputError, read_document, resolve_file
+
+__all__ = ["Target", "Case", "Pair", "load_case", "case_from_document", "make_case", "task_pairs",
+           "load_state", "state_from_document",
+           "project_rotation", "ERROR_KINDS"]
+
+ERROR_KINDS = ("pose", "position", "attitude")
+ORTHO_TOL = 1e-2  # ‖RᵀR − I‖_F up to which a printed rotation is projected onto SO(3)
+
+
+@dataclass(frozen=True)
+class Target:
+    """Desired pose of one task module in the inertial frame: 4x4, translation in metres."""
+
+    module: str
+    T_inertial: np.ndarray
+
+
+@dataclass(frozen=True)
+class Pair:
+    """One relative pose the fitness compares: ``outer`` seen from ``inner`` (Eq. 16).
+
+    ``T_desired`` is ``(^I T_inner)^-1 · ^I T_outer`` from the targets, translation in metres,
+    expressed in the inner module's frame.
+    """
+
+    inner: str
+    outer: str
+    T_desired: np.ndarray
+
+
+@dataclass(frozen=True)
+class Case:
+    """A task: target poses of some modules, the error kind, and the chain it is meant for."""
+
+    name: str
+    source: str
+    chain: str
+    error: str
+    targets: tuple[Target, ...]
+    description: str = ""
+    warnings: tuple[str, ...] = field(default=(), compare=False)
+    pairs: tuple["Pair", ...] = field(default=(), compare=False)
+    pairs_chain: str = field(default="", compare=False)
+
+    def pairs_on(self, chain: Chain) -> list["Pair"]:
+        """The task pairs on ``chain``: those computed at load when it is the chain the case was
+        checked on, else :func:`task_pairs` anew."""
+        if self.pairs and self.pairs_chain == chain.source:
+            return list(self.pairs)
+        return task_pairs(chain, self)
+
+
+def project_rotation(R: np.ndarray, *, source: str = "", where: str = "") -> tuple[np.ndarray, float]:
+    """Nearest rotation to ``R`` (SVD) and the defect ‖RᵀR − I‖_F; InputError if not a rotation.
+
+    Raises when the defect exceeds ORTHO_TOL or det R < 0 (a reflection).
+    """
+    R = np.asarray(R, dtype=float)
+    defect = float(np.linalg.norm(R.T @ R - np.eye(3)))
+    det = float(np.linalg.det(R))
+    if det <= 0:
+        raise InputError(source, where, f"rotation block has det {det:.3g} <= 0: not a rotation")
+    if defect > ORTHO_TOL:
+        raise InputError(source, where, f"rotation block is not orthonormal: ‖RᵀR − I‖ = "
+                                        f"{defect:.3g} > {ORTHO_TOL:g}")
+    U, _, Vt = np.linalg.svd(R)
+    return U @ Vt, defect
+
+
+def _read_target(f: Fields, chain: Chain | None) -> tuple[Target, str | None]:
+    f.reject_unknown({"module", "T_inertial_m"})
+    module = f.string("module")
+    if chain is not None and module not in chain.module_names:
+        raise f.error("module", f"no module {module!r} in chain {chain.name} "
+                                f"(modules: {', '.join(chain.module_names)})")
+    T = f.array("T_inertial_m", (4, 4))
+    if not np.allclose(T[3], [0, 0, 0, 1], atol=1e-9):
+        raise f.error("T_inertial_m", f"bottom row must be 0 0 0 1, not {T[3].tolist()}")
+    R, defect = project_rotation(T[:3, :3], source=f.source, where=f.name("T_inertial_m"))
+    note = None
+    if defect > 1e-12:
+        note = (f"{f.source}: {f.name('T_inertial_m')} ({module}): rotation projected onto SO(3), "
+                f"it was off by ‖RᵀR − I‖ = {defect:.2e}")
+    T = T.copy()
+    T[:3, :3] = R
+    return Target(module, T), note
+
+
+def load_case(name_or_path: str | os.PathLike, chain: Chain | None = None) -> Case:
+    """Read a case file (bundled name such as ``"case1"``, or a path). Raises InputError.
+
+    ``chain`` is the chain the case will be solved on (to check module names); default the one
+    the case file names.
+    """
+    path = resolve_file(name_or_path, what="case")
+    return case_from_document(path, read_document(path), chain)
+
+
+def case_from_document(path: Path, doc: dict, chain: Chain | None = None) -> Case:
+    """The case of a document already read from ``path`` (see :func:`load_case`)."""
+    top = Fields(path, doc)
+    top.reject_unknown({"name", "description", "chain", "error", "targets"})
+    chain_path = _chain_path(top.string("chain", "smsrs9"), path)
+    if chain is None:
+        chain = load_chain(chain_path)
+    error = top.string("error", choices=ERROR_KINDS)
+    targets, notes = [], []
+    for f in top.tables("targets"):
+        target, note = _read_target(f, chain)
+        if target.module in (t.module for t in targets):
+            raise f.error("module", f"module {target.module!r} has two targets")
+        targets.append(target)
+        if note:
+            notes.append(note)
+    case = Case(top.string("name", path.stem), str(path), chain_path, error,
+                tuple(targets), str(doc.get("description", "")), tuple(notes))
+    case = _with_pairs(case, chain)  # checks the task is well posed on this chain
+    for note in notes:
+        warnings.warn(note, stacklevel=3)
+    return case
+
+
+def _with_pairs(case: Case, chain: Chain) -> Case:
+    return dataclasses.replace(case, pairs=tuple(task_pairs(chain, case)), pairs_chain=chain.source)
+
+
+def make_case(targets: dict[str, np.ndarray], error: str = "pose", *, chain: Chain | None = None,
+              name: str = "custom") -> Case:
+    """A case built in code: ``{module: 4x4 inertial pose}``; rotations must already be rotations."""
+    chain = chain or load_chain()
+    if error not in ERROR_KINDS:
+        raise ValueError(f"error must be one of {ERROR_KINDS}, not {error!r}")
+    items = []
+    for module, T in targets.items():
+        if module not in chain.module_names:
+            raise ValueError(f"no module {module!r} in chain {chain.name}")
+        T = np.array(T, dtype=float)
+        R, _ = project_rotation(T[:3, :3], source=name, where=module)
+        T[:3, :3] = R
+        items.append(Target(module, T))
+    return _with_pairs(Case(name, name, chain.source, error, tuple(items)), chain)
+
+
+def _chain_path(chain_ref: str, case_path: Path) -> str:
+    return str(resolve_file(chain_ref, what="chain", relative_to=case_path.parent).resolve())
+
+
+def task_pairs(chain: Chain, case: Case) -> list[Pair]:
+    """The relative pairs of Eq. (16), inner → outer, as docs/design.md orders them.
+
+    On each side, consecutive task modules from the base outward; plus one cross pair between
+    the innermost task module of side a (the base counts as side a) and the innermost of side b.
+    """
+    by_name = {t.module: t for t in case.targets}
+    try:
+        mods = [chain.module(name) for name in by_name]
+    except KeyError as err:
+        raise InputError(case.source, "targets", f"no module {err.args[0]!r} in chain {chain.name}") from None
+    side_a = sorted((m for m in mods if m.side != "b"), key=chain.chain_order)
+    side_b = sorted((m for m in mods if m.side == "b"), key=chain.chain_order)
+    links = list(zip(side_a, side_a[1:])) + list(zip(side_b, side_b[1:]))
+    if side_a and side_b:
+        links.insert(len(side_a) - 1, (side_a[0], side_b[0]))
+    if not links:
+        raise InputError(case.source, "targets", "a task needs targets for at least two modules "
+                                                 "(only relative poses count)")
+    pairs = []
+    for inner, outer in links:
+        T_rel = np.linalg.solve(by_name[inner.name].T_inertial, by_name[outer.name].T_inertial)
+        if case.error != "attitude" and np.linalg.norm(T_rel[:3, 3]) < 1e-9:
+            raise InputError(case.source, "targets", f"{outer.name} and {inner.name} have the same "
+                                                     "target position: the relative position error "
+                                                     "(Eq. 5) is undefined")
+        pairs.append(Pair(inner.name, outer.name, T_rel))
+    return pairs
+
+
+def load_state(name_or_path: str | os.PathLike, chain: Chain) -> np.ndarray:
+    """Joint angles of a state file (``q_deg = [...]``, TOML or JSON), in radians.
+
+    The file must give one angle per joint, finite and within the chain's limits.
+    """
+    path = resolve_file(name_or_path, what="state")
+    return state_from_document(path, read_document(path), chain)
+
+
+def state_from_document(path: Path, doc: dict, chain: Chain) -> np.ndarray:
+    """The joint angles (rad) of a state document already read from ``path`` (see :func:`load_state`)."""
+    top = Fields(path, doc)
+    top.reject_unknown({"chain", "q_deg", "description", "name"})
+    q_deg = top.array("q_deg", (chain.n_joints,))
+    q = np.radians(q_deg)
+    bad = np.flatnonzero(~chain.within_limits(q))
+    if bad.size:
+        i = int(bad[0])
+        raise top.error("q_deg", f"joint {chain.joint_names[i]} (entry {i}) = {q_deg[i]:g} deg is "
+                                 f"outside its limits {math.degrees(chain.q_min_rad[i]):g} .. "
+                                 f"{math.degrees(chain.q_max_rad[i]):g} deg")
+    return q

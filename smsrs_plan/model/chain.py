@@ -1,0 +1,221 @@
+"""The satellite: a chain file (modified D-H rows, modules, limits) and the D-H transform (Eq. 3).
+
+The symbolic chain built from it is :mod:`smsrs_plan.model.kinematics`.
+
+All poses are in the base module's frame Σ_b (frame 0 of the model); the satellite floats
+free, so nothing here knows the inertial pose of the base. Angles are radians in this API.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .files import Fields, read_document, resolve_file
+
+__all__ = ["Row", "Module", "Chain", "load_chain", "dh_transform"]
+
+_ROW_FIELDS = {"alpha_deg", "a_m", "d_m", "theta_offset_deg", "q_min_deg", "q_max_deg",
+               "velocity_max_deg_s", "acceleration_max_deg_s2", "jerk_max_deg_s3",
+               "fixed", "theta_deg", "name"}
+
+
+@dataclass(frozen=True)
+class Row:
+    """One modified D-H row: ``Rot(x, alpha) Tran(a, 0, 0) Rot(z, theta) Tran(0, 0, d)``.
+
+    For a joint row ``theta = q + theta_offset_rad``; a fixed row has ``theta = theta_offset_rad``
+    and no limits (they are NaN).
+    """
+
+    alpha_rad: float
+    a_m: float
+    d_m: float
+    theta_offset_rad: float
+    fixed: bool
+    q_min_rad: float = math.nan
+    q_max_rad: float = math.nan
+    velocity_max_rad_s: float = math.nan
+    acceleration_max_rad_s2: float = math.nan
+    jerk_max_rad_s3: float = math.nan
+
+
+@dataclass(frozen=True)
+class Module:
+    """A cube module: its side (``base``, ``a`` or ``b``), the link frame it sits at, its sphere."""
+
+    name: str
+    side: str
+    link: int
+    radius_m: float
+
+
+@dataclass(frozen=True)
+class Chain:
+    """A two-sided serial chain around the base module.
+
+    ``rows_a`` / ``rows_b`` are listed from the base outward. The joint vector holds the
+    non-fixed rows of side a, then those of side b, each from the base outward.
+    """
+
+    name: str
+    source: str
+    rows_a: tuple[Row, ...]
+    rows_b: tuple[Row, ...]
+    modules: tuple[Module, ...]
+
+    @property
+    def joint_rows(self) -> tuple[Row, ...]:
+        return tuple(r for r in self.rows_a + self.rows_b if not r.fixed)
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_rows)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """``qa1..qaN`` then ``qb1..qbM``: actuated joints of each side, from the base outward."""
+        na = sum(not r.fixed for r in self.rows_a)
+        nb = sum(not r.fixed for r in self.rows_b)
+        return tuple(f"qa{k}" for k in range(1, na + 1)) + tuple(f"qb{k}" for k in range(1, nb + 1))
+
+    def _joint_array(self, attr: str) -> np.ndarray:
+        return np.array([getattr(r, attr) for r in self.joint_rows])
+
+    @property
+    def q_min_rad(self) -> np.ndarray:
+        return self._joint_array("q_min_rad")
+
+    @property
+    def q_max_rad(self) -> np.ndarray:
+        return self._joint_array("q_max_rad")
+
+    @property
+    def velocity_max_rad_s(self) -> np.ndarray:
+        return self._joint_array("velocity_max_rad_s")
+
+    @property
+    def acceleration_max_rad_s2(self) -> np.ndarray:
+        return self._joint_array("acceleration_max_rad_s2")
+
+    @property
+    def jerk_max_rad_s3(self) -> np.ndarray:
+        return self._joint_array("jerk_max_rad_s3")
+
+    @property
+    def module_names(self) -> tuple[str, ...]:
+        return tuple(m.name for m in self.modules)
+
+    def module(self, name: str) -> Module:
+        for m in self.modules:
+            if m.name == name:
+                return m
+        raise KeyError(name)
+
+    def module_index(self, name: str) -> int:
+        return self.module_names.index(name)
+
+    def chain_order(self, module: Module) -> tuple[int, int]:
+        """Sort key along the chain: (0 for base/side a, 1 for side b; link index outward)."""
+        return (1 if module.side == "b" else 0, module.link)
+
+    def within_limits(self, q_rad: np.ndarray, tol_rad: float = 1e-9) -> np.ndarray:
+        q = np.asarray(q_rad, dtype=float)
+        return (q >= self.q_min_rad - tol_rad) & (q <= self.q_max_rad + tol_rad)
+
+
+def _read_row(f: Fields) -> Row:
+    f.reject_unknown(_ROW_FIELDS)
+    fixed = f.boolean("fixed", False)
+    alpha = math.radians(f.number("alpha_deg"))
+    a_m = f.number("a_m")
+    d_m = f.number("d_m")
+    if fixed:
+        return Row(alpha, a_m, d_m, math.radians(f.number("theta_deg", 0.0)), True)
+    q_min = f.number("q_min_deg")
+    q_max = f.number("q_max_deg")
+    if not q_min < q_max:
+        raise f.error("q_max_deg", f"must be greater than q_min_deg ({q_min} .. {q_max})")
+    return Row(
+        alpha, a_m, d_m, math.radians(f.number("theta_offset_deg", 0.0)), False,
+        math.radians(q_min), math.radians(q_max),
+        math.radians(f.number("velocity_max_deg_s", positive=True)),
+        math.radians(f.number("acceleration_max_deg_s2", positive=True)),
+        math.radians(f.number("jerk_max_deg_s3", positive=True)),
+    )
+
+
+def load_chain(name_or_path: str | os.PathLike = "smsrs9") -> Chain:
+    """Read a chain file (bundled name such as ``"smsrs9"``, or a path). Raises InputError."""
+    path = resolve_file(name_or_path, what="chain")
+    return _load_chain_file(str(path.resolve()))
+
+
+@functools.lru_cache(maxsize=32)
+def _load_chain_file(path: str) -> Chain:
+    doc = read_document(path)
+    top = Fields(path, doc)
+    top.reject_unknown({"name", "description", "modules", "side_a", "side_b"})
+    name = top.string("name", Path(path).stem)
+    rows = {}
+    for side in ("a", "b"):
+        rows[side] = tuple(_read_row(f) for f in top.tables(f"side_{side}"))
+    modules = []
+    for f in top.tables("modules"):
+        f.reject_unknown({"name", "side", "link", "radius_m"})
+        mname = f.string("name")
+        side = f.string("side", choices=("base", "a", "b"))
+        link = f.integer("link", minimum=0)
+        radius = f.number("radius_m", positive=True)
+        if side == "base" and link != 0:
+            raise f.error("link", "the base module sits at frame 0: link must be 0")
+        if side != "base" and not 1 <= link <= len(rows[side]):
+            raise f.error("link", f"side {side} has links 1..{len(rows[side])}, not {link}")
+        if mname in (m.name for m in modules):
+            raise f.error("name", f"module {mname!r} is listed twice")
+        modules.append(Module(mname, side, link, radius))
+    if sum(m.side == "base" for m in modules) != 1:
+        raise top.error("modules", "exactly one module must have side = \"base\"")
+    chain = Chain(name, path, rows["a"], rows["b"], tuple(modules))
+    if chain.n_joints == 0:
+        raise top.error("side_a", "the chain has no joints")
+    return chain
+
+
+def _cos_sin(angle_rad: float) -> tuple[float, float]:
+    """cos and sin of a constant angle, exactly 0 / ±1 at multiples of 90 deg.
+
+    ``math.cos(pi / 2)`` is 6e-17, not 0: snapping keeps the symbolic model free of terms that
+    only add rounding noise (about a third of the operations of the default chain).
+    """
+    k = round(angle_rad / (math.pi / 2))
+    if abs(angle_rad - k * math.pi / 2) < 1e-12:
+        return ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))[k % 4]
+    return math.cos(angle_rad), math.sin(angle_rad)
+
+
+def dh_transform(alpha_rad: float, a_m: float, q, d_m: float, theta_offset_rad: float = 0.0):
+    """Modified D-H transform of Eq. (3), ``theta = q + theta_offset_rad``, as a 4x4 matrix.
+
+    ``q`` may be a number or a CasADi symbol; the constants' cos/sin are exact at multiples
+    of 90 deg.
+    """
+    ca_, sa = _cos_sin(alpha_rad)
+    c0, s0 = _cos_sin(theta_offset_rad)
+    if isinstance(q, (int, float)):
+        cq, sq = _cos_sin(float(q))
+    else:
+        cq, sq = ca.cos(q), ca.sin(q)
+    ct, st = c0 * cq - s0 * sq, s0 * cq + c0 * sq
+    return ca.vertcat(
+        ca.horzcat(ct, -st, 0, a_m),
+        ca.horzcat(st * ca_, ct * ca_, -sa, -sa * d_m),
+        ca.horzcat(st * sa, ct * sa, ca_, ca_ * d_m),
+        ca.horzcat(0, 0, 0, 1),
+    )

@@ -1,0 +1,307 @@
+"""The paper's fitness (Eqs. 5-9, 16, 18, 19) as one symbolic CasADi model of a chain and a task.
+
+``f(q) = f_pose(q) + f_ca(q)``. For each relative pair (inner → outer, docs/design.md, "Tasks"):
+
+- ``f_p = ‖p − p̂‖ / ‖p̂‖`` (Eq. 5) and ``f_R = ‖R − R̂‖_F / ‖R̂‖_F`` (Eq. 6), with the hatted
+  quantities the desired relative pose (the paper prints its targets with hats),
+- ``ε = 0.7·exp(−f_R) + 0.3`` (Eq. 8), ``f_pR = ε·f_p + (1 − ε)·f_R`` (Eq. 7), or ``f_p`` / ``f_R``
+  alone for the ``position`` / ``attitude`` kinds (Eq. 9);
+
+``f_pose`` is their sum (Eq. 16) and ``f_ca = Δ · (number of module pairs whose bounding spheres
+overlap)`` (Eq. 18), a pair colliding when ``‖p_y − p_r‖ ≤ r_y + r_r``.
+
+The desired relative poses enter the CasADi functions as a parameter vector, so one model of a
+chain and a pair structure serves every target.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .cases import Case, Pair
+from .chain import Chain, load_chain
+from .compiled import compile_function
+from .kinematics import Kinematics, kinematics, module_poses
+
+__all__ = ["COLLISION_PENALTY", "TARGET_SIZE", "Fitness", "build_fitness", "SymbolicModel",
+           "symbolic_model", "pose_weight", "pair_errors", "pair_terms", "target_vector",
+           "default_threads"]
+
+COLLISION_PENALTY = 1e4  # Δ of Eq. (18), per colliding pair of modules
+CHUNK = 32    # points per call of the compiled batch (one C loop; amortises the call overhead)
+THREADS_ENV = "SMSRS_PLAN_THREADS"  # overrides the thread count of the batched fitness
+MIN_THREADED = 512  # below this many points a batch runs on one thread (measured: starting
+                    # the threads costs more than they save on a swarm of 40)
+TARGET_SIZE = 12    # per pair: desired R (9, row-major) and desired p (3)
+
+
+def default_threads() -> int:
+    """Threads of the batched fitness: ``$SMSRS_PLAN_THREADS``, else the machine's CPU count."""
+    text = os.environ.get(THREADS_ENV, "")
+    if text.strip():
+        try:
+            value = int(text)
+        except ValueError:
+            raise ValueError(f"{THREADS_ENV} must be a whole number, not {text!r}") from None
+        if value < 1:
+            raise ValueError(f"{THREADS_ENV} must be at least 1, not {value}")
+        return value
+    return os.cpu_count() or 1
+
+
+def pose_weight(f_R):
+    """ε of Eq. (8), ``0.7·exp(−f_R) + 0.3``: the weight of the position error in Eq. (7)."""
+    return 0.7 * ca.exp(-f_R) + 0.3
+
+
+@dataclass(frozen=True, eq=False)
+class SymbolicModel:
+    """Symbolic pieces of one chain + pair structure, built once and shared by every solver.
+
+    ``kin`` is the chain's :class:`~smsrs_plan.model.kinematics.Kinematics` (``q``, frames,
+    pair distances); ``target`` the desired relative poses (:data:`TARGET_SIZE` per pair). Per
+    task pair ``k``: ``p_error[k] = p_k − p̂_k`` (m, in the inner module's frame),
+    ``R_relative[k]`` / ``R_desired[k]``, ``sq_position[k] = ‖p_k − p̂_k‖²`` (m²),
+    ``sq_attitude[k] = ‖R_k − R̂_k‖_F²``, ``position_scale[k] = ‖p̂_k‖`` (m),
+    ``attitude_scale[k] = ‖R̂_k‖_F``.
+    """
+
+    kin: Kinematics
+    pair_modules: tuple[tuple[int, int], ...]
+    kind: str
+    target: ca.SX
+    p_error: list
+    R_relative: list
+    R_desired: list
+    sq_position: list
+    sq_attitude: list
+    position_scale: list
+    attitude_scale: list
+
+    @property
+    def chain(self) -> Chain:
+        return self.kin.chain
+
+    @property
+    def q(self) -> ca.SX:
+        return self.kin.q
+
+    @property
+    def module_pairs(self) -> tuple[tuple[int, int], ...]:
+        return self.kin.module_pairs
+
+    @property
+    def sq_distance(self) -> ca.SX:
+        return self.kin.sq_distance
+
+    @property
+    def min_distance(self) -> np.ndarray:
+        return self.kin.min_distance_m
+
+    def pair_fitness(self, f_p, f_R):
+        """Eq. (7)-(9) for one pair, from its relative errors (works on SX, MX, floats)."""
+        if self.kind == "position":
+            return f_p
+        if self.kind == "attitude":
+            return f_R
+        eps = pose_weight(f_R)
+        return eps * f_p + (1 - eps) * f_R
+
+
+@functools.lru_cache(maxsize=64)
+def symbolic_model(chain: Chain, pair_modules: tuple[tuple[int, int], ...], kind: str) -> SymbolicModel:
+    kin = kinematics(chain)
+    target = ca.SX.sym("target", TARGET_SIZE * len(pair_modules))
+    dp, R_rel, R_des_all, sq_p, sq_R, scale_p, scale_R = [], [], [], [], [], [], []
+    for k, (i, j) in enumerate(pair_modules):
+        R, p = kin.relative_pose(i, j)
+        t = target[TARGET_SIZE * k:TARGET_SIZE * (k + 1)]
+        R_des = ca.reshape(t[:9], 3, 3).T  # row-major in the vector
+        p_des = t[9:12]
+        dp.append(p - p_des)
+        R_rel.append(R)
+        R_des_all.append(R_des)
+        sq_p.append(ca.sumsqr(p - p_des))
+        sq_R.append(ca.sumsqr(R - R_des))
+        scale_p.append(ca.norm_2(p_des))
+        scale_R.append(ca.norm_fro(R_des))
+    return SymbolicModel(kin, pair_modules, kind, target, dp, R_rel, R_des_all, sq_p, sq_R,
+                         scale_p, scale_R)
+
+
+@functools.lru_cache(maxsize=64)
+def _fitness_functions(model: SymbolicModel) -> tuple[ca.Function, ca.Function]:
+    f_pairs = []
+    for k in range(len(model.pair_modules)):
+        f_p = ca.sqrt(model.sq_position[k]) / model.position_scale[k]
+        f_R = ca.sqrt(model.sq_attitude[k]) / model.attitude_scale[k]
+        f_pairs.append(model.pair_fitness(f_p, f_R))
+    f_pose = ca.sum1(ca.vertcat(*f_pairs))
+    collides = ca.if_else(model.sq_distance <= model.min_distance ** 2, 1, 0)
+    f_ca = COLLISION_PENALTY * ca.sum1(collides)
+    full = ca.Function("fitness", [model.q, model.target], [f_pose + f_ca, f_pose, f_ca],
+                       ["q_rad", "target"], ["f", "f_pose", "f_ca"])
+    scalar = ca.Function("f", [model.q, model.target], [f_pose + f_ca], ["q_rad", "target"], ["f"])
+    return full, scalar
+
+
+def target_vector(pairs: list[Pair]) -> np.ndarray:
+    """The parameter vector of the desired relative poses (row-major R, then p, per pair)."""
+    return np.concatenate([np.r_[p.T_desired[:3, :3].ravel(), p.T_desired[:3, 3]] for p in pairs])
+
+
+@dataclass
+class Fitness:
+    """The paper fitness of one task on one chain, numeric side.
+
+    ``fitness(q_rad)`` → f; ``fitness.batch(Q_rad)`` evaluates a population, shape (N, n_joints),
+    in one CasADi call. ``evaluations`` counts every point evaluated through either.
+
+    With ``compiled`` the batch runs as compiled C (:mod:`smsrs_plan.compiled`, chunks of
+    :data:`CHUNK` points mapped over ``threads`` threads, default :func:`default_threads`); without a C compiler, or with
+    ``compiled=False``, on the CasADi virtual machine. Both give the same values. The mapped
+    functions and their buffers are shared per model and batch size: not for concurrent
+    ``batch`` calls from several Python threads.
+    """
+
+    chain: Chain
+    case: Case
+    pairs: list[Pair]
+    model: SymbolicModel
+    target: np.ndarray
+    evaluations: int = 0
+    compiled: bool = True
+    threads: int = field(default_factory=default_threads)
+
+    @property
+    def n_joints(self) -> int:
+        return self.chain.n_joints
+
+    @property
+    def lower_rad(self) -> np.ndarray:
+        return self.chain.q_min_rad
+
+    @property
+    def upper_rad(self) -> np.ndarray:
+        return self.chain.q_max_rad
+
+    def __call__(self, q_rad: np.ndarray) -> float:
+        self.evaluations += 1
+        return float(_fitness_functions(self.model)[1](np.asarray(q_rad, float), self.target))
+
+    def terms(self, q_rad: np.ndarray) -> tuple[float, float, float]:
+        """(f, f_pose, f_ca) at one point; not counted as an evaluation."""
+        f, fp, fc = _fitness_functions(self.model)[0](np.asarray(q_rad, float), self.target)
+        return float(f), float(fp), float(fc)
+
+    def batch(self, Q_rad: np.ndarray) -> np.ndarray:
+        Q = np.atleast_2d(np.asarray(Q_rad, dtype=float))
+        n = Q.shape[0]
+        self.evaluations += n
+        chunk = compiled_chunk(self.model) if self.compiled else None
+        if chunk is None:
+            return _evaluate(_mapped(self.model, n, self.threads), np.ascontiguousarray(Q),
+                             self.target, n)
+        k = -(-n // CHUNK)
+        padded = np.empty((k * CHUNK, Q.shape[1]))
+        padded[:n], padded[n:] = Q, Q[0]
+        return _evaluate(_mapped_chunks(chunk, k, self.threads), padded, self.target, k * CHUNK)[:n]
+
+    def clearances_m(self, q_rad: np.ndarray) -> np.ndarray:
+        """Surface gap of every module pair (``model.module_pairs`` order), metres; < 0 overlaps."""
+        d2 = self.model.kin.sq_distance_function(np.asarray(q_rad, float))
+        return np.sqrt(np.array(d2).ravel()) - self.model.min_distance
+
+
+def _evaluate(mapped: tuple, Q: np.ndarray, target: np.ndarray, n: int) -> np.ndarray:
+    """Call a mapped fitness on the rows of C-contiguous ``Q`` in place (no DM conversion)."""
+    fun, buffer, run = mapped
+    out = np.empty(n)
+    copies = fun.size2_in(1)  # the map's calls, each with its own copy of the target
+    targets = np.ascontiguousarray(np.broadcast_to(target, (copies, target.size)), dtype=float)
+    buffer.set_arg(0, memoryview(Q.reshape(-1)))  # rows of Q = columns of the 24 x n input
+    buffer.set_arg(1, memoryview(targets.reshape(-1)))
+    buffer.set_res(0, memoryview(out))
+    run()
+    return out
+
+
+@functools.lru_cache(maxsize=256)
+def _mapped(model: SymbolicModel, n: int, threads: int) -> tuple:
+    return _with_buffer(_fitness_functions(model)[1], n, threads, n)
+
+
+@functools.lru_cache(maxsize=64)
+def compiled_chunk(model: SymbolicModel) -> ca.Function | None:
+    """The fitness of CHUNK points (target shared) as compiled C, or None (no compiler)."""
+    return compile_function(_fitness_functions(model)[1].map("smsrs_fitness_chunk", "serial",
+                                                             CHUNK, [1], []))
+
+
+@functools.lru_cache(maxsize=256)
+def _mapped_chunks(chunk: ca.Function, k: int, threads: int) -> tuple:
+    return _with_buffer(chunk, k, threads, k * CHUNK)
+
+
+def _with_buffer(fun: ca.Function, calls: int, threads: int, points: int) -> tuple:
+    """``fun`` mapped over ``calls`` calls, threaded from MIN_THREADED points on, and its buffer."""
+    if threads > 1 and points >= MIN_THREADED:
+        mapped = fun.map(calls, "thread", threads)
+    else:
+        mapped = fun.map(calls, "serial")
+    return (mapped, *mapped.buffer())
+
+
+def build_fitness(case: Case, chain: Chain | None = None, *, compiled: bool = True) -> Fitness:
+    """The fitness of ``case`` on ``chain`` (default: the chain the case names).
+
+    ``compiled``: evaluate ``batch`` as compiled C (compiled on first use, then cached on disk).
+    """
+    chain = chain or load_chain(case.chain)
+    pairs = case.pairs_on(chain)
+    index = {name: i for i, name in enumerate(chain.module_names)}
+    structure = tuple((index[p.inner], index[p.outer]) for p in pairs)
+    model = symbolic_model(chain, structure, case.error)
+    return Fitness(chain, case, pairs, model, target_vector(pairs), compiled=compiled)
+
+
+@functools.lru_cache(maxsize=64)
+def _pair_terms_function(model: SymbolicModel) -> ca.Function:
+    terms = [model.pair_fitness(ca.sqrt(model.sq_position[k]) / model.position_scale[k],
+                                ca.sqrt(model.sq_attitude[k]) / model.attitude_scale[k])
+             for k in range(len(model.pair_modules))]
+    return ca.Function("pair_terms", [model.q, model.target], [ca.vertcat(*terms)])
+
+
+def pair_terms(fitness: Fitness, q_rad: np.ndarray) -> np.ndarray:
+    """Each task pair's term of f_pose (Eq. 7 or 9) at ``q_rad``, in ``fitness.pairs`` order."""
+    return np.array(_pair_terms_function(fitness.model)(np.asarray(q_rad, float),
+                                                        fitness.target)).ravel()
+
+
+def pair_errors(fitness: Fitness, q_rad: np.ndarray) -> list[dict]:
+    """Per pair: position error (m, in the inner module's frame), attitude error (deg) and
+    ``fitness``, the pair's term of f_pose (Eq. 7 or 9; they sum to f_pose, Eq. 16).
+
+    The attitude error is the angle of the rotation between desired and estimated relative attitude.
+    Reported for every error kind, whether or not the kind scores it.
+    """
+    T = module_poses(fitness.chain, q_rad)
+    index = {name: i for i, name in enumerate(fitness.chain.module_names)}
+    terms = pair_terms(fitness, q_rad)
+    out = []
+    for pair, term in zip(fitness.pairs, terms):
+        T_rel = np.linalg.solve(T[index[pair.inner]], T[index[pair.outer]])
+        dp = float(np.linalg.norm(T_rel[:3, 3] - pair.T_desired[:3, 3]))
+        # ‖R̂ − R‖_F = 2·√2·sin(angle/2): accurate for tiny angles, unlike acos of the trace
+        chord = float(np.linalg.norm(T_rel[:3, :3] - pair.T_desired[:3, :3])) / (2.0 * math.sqrt(2.0))
+        angle = math.degrees(2.0 * math.asin(min(1.0, chord)))
+        out.append({"from": pair.inner, "to": pair.outer, "position_error_m": dp,
+                    "attitude_error_deg": angle, "fitness": float(term)})
+    return out

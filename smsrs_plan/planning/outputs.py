@@ -1,0 +1,146 @@
+"""The files of a plan (trajectory.csv, plan.json, the plots) and how they are put in place.
+
+Degrees in the files (they are meant for people and control engineers), joint-vector order of docs/design.md.
+:func:`write_plan_files` puts the whole set in place or nothing: every file goes through
+:func:`~smsrs_plan.fileio.write_atomic`; a new output folder is filled under a temporary name and
+renamed into place; in an existing folder the old ``plan.json`` is removed first and the new one
+written last, so a folder with a ``plan.json`` always holds a complete plan.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import platform
+import shutil
+import tempfile
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+from ..model.files import write_atomic
+from .pipeline import PlanResult
+
+__all__ = ["trajectory_csv", "plan_document", "package_versions", "write_plan_files", "PLAN_FILES"]
+
+PLAN_FILES = ("trajectory.csv", "configuration.png", "trajectory.png", "plan.json")  # plan.json last
+_PACKAGES = ("smsrs-plan", "numpy", "scipy", "casadi", "cma", "ruckig", "matplotlib")
+
+
+def trajectory_csv(res: PlanResult) -> str:
+    """``t_s``, then per joint ``<joint>_q_deg``, ``<joint>_qd_deg_s``, ``<joint>_qdd_deg_s2``."""
+    tr = res.trajectory
+    names = res.chain.joint_names
+    header = ["t_s"] + [f"{j}_{col}" for j in names for col in ("q_deg", "qd_deg_s", "qdd_deg_s2")]
+    stacked = np.stack([np.degrees(tr.q_rad), np.degrees(tr.qd_rad_s), np.degrees(tr.qdd_rad_s2)],
+                       axis=2).reshape(tr.t_s.size, -1)
+    table = np.column_stack([tr.t_s, stacked])
+    out = io.StringIO()
+    out.write(",".join(header) + "\n")
+    np.savetxt(out, table, delimiter=",", fmt="%.17g")
+    return out.getvalue()
+
+
+def package_versions() -> dict[str, str]:
+    versions = {"python": platform.python_version()}
+    for name in _PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+def _deg(q) -> list[float]:
+    return [float(v) for v in np.degrees(np.asarray(q, float))]
+
+
+def _endpoint(ep, q_rad, ik) -> dict:
+    out = {"name": ep.name, "kind": ep.kind, "source": ep.source, "q_deg": _deg(q_rad)}
+    if ik is not None:
+        out["ik"] = ik.to_json_dict()
+    return out
+
+
+def plan_document(res: PlanResult) -> dict:
+    """The content of plan.json: degrees, metres, seconds; joint-vector order of docs/design.md."""
+    chain, tr, c = res.chain, res.trajectory, res.check
+    dq = np.degrees(np.abs(res.joint_motion_rad))
+    selection = None
+    if res.nearest is not None:
+        n = res.nearest
+        selection = {"mode": "nearest", "message": n.message, "fitness_tol": res.fitness_tol,
+                     "fitness": n.fun, "best_fitness": n.best_fun,
+                     "distance_from_start_deg": math.degrees(n.distance_rad),
+                     "best_distance_from_start_deg": math.degrees(n.best_distance_rad),
+                     "best_q_deg": _deg(res.ik_best.q_rad), "task_equalities": n.equalities,
+                     "ipopt_rounds": n.runs}
+    elif res.ik is not None:
+        selection = {"mode": "best"}
+    path = None
+    if res.path is not None:
+        path = {"message": res.path.message, "knots": res.path.knots, "attempts": res.path.attempts,
+                "time_s": res.path.time_s}
+    return {
+        "start": _endpoint(res.start, res.q_start_rad, res.start_ik),
+        "goal": _endpoint(res.goal, res.q_goal_rad, None),
+        "ik": res.ik.to_json_dict() if res.ik is not None else None,
+        "ik_select": selection,
+        "joint_names": list(chain.joint_names),
+        "joint_motion_deg": _deg(res.joint_motion_rad),
+        "total_joint_motion_deg": float(dq.sum()),
+        "max_joint_motion_deg": float(dq.max()),
+        "duration_s": float(tr.duration_s),
+        "dt_s": tr.dt_s,
+        "samples": int(tr.t_s.size),
+        "segments": len(res.waypoints_rad) - 1,
+        "segment_durations_s": [float(v) for v in tr.segment_durations_s],
+        "waypoints_q_deg": [_deg(w) for w in res.waypoints_rad],
+        "direct_segment_collision_free": res.direct,
+        "direct_segment_check": res.direct_check.message,
+        "path_optimisation": path,
+        "collision_free_certified": c.certified,
+        "min_clearance_m": c.min_clearance_m,
+        "clearance_lower_bound_m": c.clearance_lower_bound_m,
+        "closest_pair": c.worst_pair,
+        "motion_check": {"message": c.message, "checks": c.n_checks},
+        "limits": {
+            "q_min_deg": _deg(chain.q_min_rad), "q_max_deg": _deg(chain.q_max_rad),
+            "velocity_max_deg_s": _deg(chain.velocity_max_rad_s),
+            "acceleration_max_deg_s2": _deg(chain.acceleration_max_rad_s2),
+            "jerk_max_deg_s3": _deg(chain.jerk_max_rad_s3),
+        },
+        "chain": {"name": chain.name, "source": chain.source},
+        "seed": res.seed, "method": res.method, "iterations": res.iterations,
+        "timing_s": res.timing_s,
+        "versions": package_versions(),
+        "files": list(PLAN_FILES),
+    }
+
+
+def write_plan_files(out_dir: str | os.PathLike, files: dict[str, bytes | str]) -> Path:
+    """Put ``files`` (name → content) into ``out_dir``, all or nothing (see the module docstring)."""
+    out = Path(out_dir)
+    names = [n for n in files if n != "plan.json"] + (["plan.json"] if "plan.json" in files else [])
+    if not out.exists():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+        umask = os.umask(0o022)
+        os.umask(umask)
+        try:
+            os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the folder is an output
+            for name in names:
+                write_atomic(tmp / name, files[name])
+            os.rename(tmp, out)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return out
+    if not out.is_dir():
+        raise NotADirectoryError(f"{out} exists and is not a folder")
+    (out / "plan.json").unlink(missing_ok=True)
+    for name in names:
+        write_atomic(out / name, files[name])
+    return out

@@ -1,0 +1,143 @@
+"""Collision-free waypoints when the straight segment collides: a CasADi path optimisation.
+
+Knots ``Q_1 .. Q_K`` between ``Q_0 = q_start`` and ``Q_{K+1} = q_goal`` (joint angles, rad) solve,
+with IPOPT (``casadi.nlpsol``),
+
+    min Σ_k ‖Q_{k+1} − Q_k‖²                     (the shortest path, knots evenly spread)
+    s.t. joint limits at every knot,
+         W_k ≥ |Q_{k+1} − Q_k|                   (per joint, linear),
+         c_ij(Q_k) + c_ij(Q_{k+1}) − L_ij · W_k ≥ 2·clearance_m   for every segment and pair,
+
+with ``c_ij`` the pair clearance (m) and ``L`` the Lipschitz matrix of
+:mod:`smsrs_plan.planning.motion_check`. The last constraint is the margin the step bound needs: along the
+straight sub-segment the clearance of pair ij cannot fall below
+``(c_ij(Q_k) + c_ij(Q_{k+1}) − L_ij·|ΔQ_k|)/2 ≥ clearance_m``, so each sub-segment is certified
+collision-free by construction. The answer is then checked again by the motion checker, and
+knots the checker shows unnecessary are dropped (a sub-path i → j is replaced by the straight
+segment when that is certified), so the satellite stops at as few waypoints as possible.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+
+import casadi as ca
+import numpy as np
+from scipy.optimize import OptimizeResult
+
+from ..model.chain import Chain
+from ..model.kinematics import kinematics
+from .motion_check import check_path, check_segment
+
+__all__ = ["PathResult", "find_path", "PATH_IPOPT_OPTIONS", "KNOT_COUNTS"]
+
+PATH_IPOPT_OPTIONS = {
+    "tol": 1e-8,
+    "constr_viol_tol": 1e-9,
+    "max_iter": 1000,
+    "print_level": 0,
+    "sb": "yes",
+    "mu_strategy": "adaptive",
+}
+KNOT_COUNTS = (3, 7, 15, 31)  # tried in turn until a certified path is found
+
+
+class PathResult(OptimizeResult):
+    """``success``; ``waypoints_rad`` (K, n_joints) from start to goal, certified collision-free
+    straight segments between them (None without success); ``check`` (the motion check of the
+    whole path); ``knots`` (interior knots of the optimisation that succeeded); ``attempts``
+    (per attempt: knots, initial guess, IPOPT status, certified); ``time_s``; ``message``."""
+
+
+@functools.lru_cache(maxsize=32)
+def _path_problem(chain: Chain, n_knots: int, clearance_m: float, options: tuple):
+    n = chain.n_joints
+    kin = kinematics(chain)
+    clear = ca.Function("clearance", [kin.q], [kin.clearance_moving])
+    L = kin.lipschitz[kin.moving]
+    Q = ca.MX.sym("Q", n, n_knots)
+    W = ca.MX.sym("W", n, n_knots + 1)
+    q0 = ca.MX.sym("q0", n)
+    q1 = ca.MX.sym("q1", n)
+    nodes = ca.horzcat(q0, Q, q1)
+    C = clear.map(n_knots + 2)(nodes)                       # (pairs, knots + 2)
+    dQ = nodes[:, 1:] - nodes[:, :-1]                       # (n, segments)
+    g_abs = ca.vertcat(ca.vec(W - dQ), ca.vec(W + dQ))      # ≥ 0
+    g_clear = ca.vec(C[:, :-1] + C[:, 1:] - ca.DM(L) @ W)   # ≥ 2·clearance
+    nlp = {"x": ca.vertcat(ca.vec(Q), ca.vec(W)), "p": ca.vertcat(q0, q1),
+           "f": ca.sumsqr(dQ), "g": ca.vertcat(g_abs, g_clear)}
+    solver = ca.nlpsol("path", "ipopt", nlp, {"ipopt": dict(options), "print_time": False})
+    lbg = np.r_[np.zeros(g_abs.numel()), np.full(g_clear.numel(), 2 * clearance_m)]
+    lbx = np.r_[np.tile(chain.q_min_rad, n_knots), np.zeros(n * (n_knots + 1))]
+    ubx = np.r_[np.tile(chain.q_max_rad, n_knots), np.full(n * (n_knots + 1), np.inf)]
+    return solver, lbx, ubx, lbg
+
+
+def _initial_guesses(chain: Chain, q0: np.ndarray, q1: np.ndarray, n_knots: int,
+                     rng: np.random.Generator, n_random: int) -> list[tuple[str, np.ndarray]]:
+    s = np.linspace(0, 1, n_knots + 2)[1:-1, None]
+    straight = q0 + s * (q1 - q0)
+    guesses = [("straight", straight)]
+    lo, hi = chain.q_min_rad, chain.q_max_rad
+    for r in range(n_random):
+        # the straight line bent through a random configuration (a smooth bump, zero at both ends)
+        via = lo + (hi - lo) * rng.random(lo.size)
+        bump = np.sin(np.pi * s)
+        guesses.append((f"bent {r + 1}", np.clip(straight + bump * (via - (q0 + q1) / 2), lo, hi)))
+    return guesses
+
+
+def _shortcut(chain: Chain, W: np.ndarray) -> np.ndarray:
+    """Greedy: from each kept waypoint, jump to the farthest one the straight segment certifies."""
+    keep = [0]
+    while keep[-1] < len(W) - 1:
+        i = keep[-1]
+        for j in range(len(W) - 1, i, -1):
+            if j == i + 1 or check_segment(chain, W[i], W[j]).certified:
+                keep.append(j)
+                break
+    return W[keep]
+
+
+def find_path(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *,
+              clearance_m: float = 1e-3, knot_counts: tuple[int, ...] | None = None,
+              n_random: int = 2, seed: int = 0, ipopt_options: dict | None = None) -> PathResult:
+    """Certified collision-free waypoints from ``q_start_rad`` to ``q_goal_rad`` (rad), or no success.
+
+    ``clearance_m``: the clearance each optimised sub-segment keeps by construction (metres).
+    For each knot count in turn (default :data:`KNOT_COUNTS`), IPOPT starts from the straight line
+    and from ``n_random`` bent lines (random vias drawn from ``seed``); the first answer the
+    motion checker certifies wins.
+    """
+    t0 = time.perf_counter()
+    knot_counts = KNOT_COUNTS if knot_counts is None else tuple(knot_counts)
+    q0, q1 = np.asarray(q_start_rad, float), np.asarray(q_goal_rad, float)
+    options = tuple(sorted({**PATH_IPOPT_OPTIONS, **(ipopt_options or {})}.items()))
+    rng = np.random.default_rng([seed, 3])
+    attempts = []
+    for n_knots in knot_counts:
+        solver, lbx, ubx, lbg = _path_problem(chain, n_knots, float(clearance_m), options)
+        for name, guess in _initial_guesses(chain, q0, q1, n_knots, rng, n_random):
+            nodes = np.vstack([q0, guess, q1])
+            w0 = np.abs(np.diff(nodes, axis=0)) + 1e-3
+            x0 = np.r_[guess.ravel(), w0.ravel()]  # column-major vec of (n, K) = row-major of (K, n)
+            sol = solver(x0=x0, p=np.r_[q0, q1], lbx=lbx, ubx=ubx, lbg=lbg, ubg=np.inf)
+            status = solver.stats().get("return_status", "?")
+            knots = np.array(sol["x"]).ravel()[:n_knots * q0.size].reshape(n_knots, q0.size)
+            knots = np.clip(knots, chain.q_min_rad, chain.q_max_rad)
+            W = np.vstack([q0, knots, q1])
+            check = check_path(chain, W)
+            attempts.append({"knots": n_knots, "initial_guess": name, "status": status,
+                             "certified": check.certified})
+            if check.certified:
+                W = _shortcut(chain, W)
+                final = check_path(chain, W)
+                return PathResult(success=True, waypoints_rad=W, check=final, knots=n_knots,
+                                  attempts=attempts, time_s=time.perf_counter() - t0,
+                                  message=f"collision-free path through {len(W) - 2} waypoint(s) "
+                                          f"found ({n_knots} knots optimised)")
+    return PathResult(success=False, waypoints_rad=None, check=None, knots=0, attempts=attempts,
+                      time_s=time.perf_counter() - t0,
+                      message=f"no collision-free path found ({len(attempts)} path optimisations, "
+                              f"knot counts tried: {list(knot_counts)})")

@@ -1,0 +1,265 @@
+"""Reconfiguration planning: from a start configuration to the one a task asks for.
+
+``plan(start, goal)``: start (a state file such as ``cases/current.toml``, or a case whose IK is
+solved first) → IK of the goal case, preferring among equally accurate solutions the one nearest
+the start (:mod:`smsrs_plan.nearest`) → the straight joint-space segment, certified by
+:mod:`smsrs_plan.motion_check`, or collision-free waypoints from :mod:`smsrs_plan.pathopt` →
+ruckig trajectory (:mod:`smsrs_plan.trajectory`). Angles in radians, the base frame for poses.
+
+Errors: :class:`~smsrs_plan.fileio.InputError` for unusable input (a start outside the limits
+or with overlapping modules, an unknown file; the CLI exits 2), :class:`PlanningError` when no
+plan exists (the goal's IK finds no collision-free configuration, no collision-free path; exit 3).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import OptimizeResult
+
+from ..ik.nearest import nearest_solution
+from ..ik.solve import IKResult, default_compiled, result_at, solve_fitness
+from ..model.cases import case_from_document, state_from_document
+from ..model.chain import Chain, load_chain
+from ..model.files import Fields, InputError, read_document, resolve_file
+from ..model.fitness import Fitness, build_fitness
+from ..model.kinematics import kinematics, module_pairs, pair_clearances_m
+from .motion_check import MotionCheck, check_segment
+from .pathopt import find_path
+from .trajectory import plan_trajectory
+
+__all__ = ["PlanningError", "PlanResult", "Endpoint", "resolve_endpoint", "plan", "describe_plan", "IK_SELECT"]
+
+IK_SELECT = ("nearest", "best")
+
+
+class PlanningError(RuntimeError):
+    """No plan exists for the given start and goal (the CLI prints the message and exits 3)."""
+
+
+class Endpoint(OptimizeResult):
+    """A start or goal as given: ``name`` (what the user typed, or the file stem), ``kind``
+    (``state`` or ``case``), ``source`` (the file), ``case`` (for a case) or ``q_rad`` (a state)."""
+
+
+class PlanResult(OptimizeResult):
+    """The answer of :func:`plan` (attribute access).
+
+    - ``start``, ``goal``: :class:`Endpoint`; ``q_start_rad``, ``q_goal_rad`` (rad)
+    - ``ik``: the goal's IKResult at the chosen configuration (None for a goal state);
+      ``ik_best``: the first stage's; ``nearest``: the NearestResult (None with ``best``);
+      ``start_ik``: the start case's IKResult (None for a start state); ``ik_select``
+    - ``direct``: the straight segment from start to goal is certified collision-free;
+      ``direct_check``: its MotionCheck; ``path``: the PathResult when it was not
+    - ``waypoints_rad`` (K, n_joints); ``trajectory``: TrajectoryResult (samples, duration)
+    - ``check``: MotionCheck of the whole motion; ``sample_clearance_m``: smallest pair
+      clearance at each trajectory sample (m); ``sample_clearance_varying_m``: the same over
+      the pairs whose distance the joints can change (neighbours keep theirs)
+    - ``joint_motion_rad`` = q_goal − q_start; ``chain``; ``seed``; ``method``; ``iterations``;
+      ``timing_s`` (ik, path, trajectory, total)
+    """
+
+    @property
+    def total_joint_motion_rad(self) -> float:
+        return float(np.sum(np.abs(self.joint_motion_rad)))
+
+
+def _stem(ref: str) -> str:
+    name = Path(ref).name
+    for suffix in (".toml", ".json"):
+        if name.endswith(suffix):
+            return name[: -len(suffix)]
+    return name
+
+
+def resolve_endpoint(ref: str | os.PathLike, *, role: str) -> tuple[str, Path, dict]:
+    """``(kind, path, document)`` of a start/goal reference: a bundled name or a file.
+
+    A file with ``q_deg`` is a state, one with ``targets`` a case. ``role`` (``start``/``goal``)
+    names it in errors.
+    """
+    path = resolve_file(ref, what=f"{role} (state or case)")
+    doc = read_document(path)
+    if "q_deg" in doc:
+        return "state", path, doc
+    if "targets" in doc:
+        return "case", path, doc
+    raise InputError(path, None, f"the {role} must be a state file (with q_deg) or a case file "
+                                 "(with targets)")
+
+
+def _chain_for(chain, docs: list[tuple[Path, dict]]) -> Chain:
+    if chain is not None:
+        return chain if isinstance(chain, Chain) else load_chain(chain)
+    named = []
+    for path, doc in docs:
+        if "chain" in doc:
+            f = Fields(path, doc)
+            ref = resolve_file(f.string("chain"), what="chain", relative_to=path.parent).resolve()
+            named.append((path, ref))
+    refs = {ref for _, ref in named}
+    if len(refs) > 1:
+        (p1, r1), (p2, r2) = named[0], named[-1]
+        raise InputError(p2, "chain", f"names chain {r2.stem}, but {p1} names {r1.stem}: start and "
+                                      "goal must be on the same chain (or pass --chain)")
+    return load_chain(refs.pop() if refs else "smsrs9")
+
+
+def _state_endpoint(ref: str | os.PathLike, path: Path, doc: dict, chain: Chain,
+                    role: str) -> tuple[np.ndarray, Endpoint]:
+    """A state file as start or goal: its joint angles (rad), checked, and its Endpoint."""
+    q = state_from_document(path, doc, chain)
+    _check_state(chain, q, path, role)
+    return q, Endpoint(name=_stem(str(ref)), kind="state", source=str(path), q_rad=q)
+
+
+def _check_state(chain: Chain, q: np.ndarray, source: Path, role: str) -> None:
+    c = pair_clearances_m(chain, q)
+    k = int(np.argmin(c))
+    if c[k] <= 0:
+        i, j = _pair_names(chain, k)
+        raise InputError(source, "q_deg", f"modules {i} and {j} overlap (clearance {c[k] * 1e3:.1f} "
+                                          f"mm): the {role} must be collision-free")
+
+
+def _pair_names(chain: Chain, k: int) -> tuple[str, str]:
+    i, j = module_pairs(chain)[k]
+    return chain.module_names[i], chain.module_names[j]
+
+
+def _solve(fitness: Fitness, **ik_options) -> IKResult:
+    res = solve_fitness(fitness, **ik_options)
+    if not res.collision_free:  # a best compromise (target not reached) is still a goal to plan to
+        raise PlanningError(f"the IK of {fitness.case.name} found no collision-free configuration "
+                            f"({res.message}; fitness {res.fitness:.3e})")
+    return res
+
+
+def plan(start: str | os.PathLike, goal: str | os.PathLike, *,
+         chain: Chain | str | os.PathLike | None = None, ik_select: str = "nearest", seed: int = 0,
+         method: str = "fast", iterations: int = 1000, dt_s: float = 0.1,
+         fitness_tol: float = 1e-9, knot_counts: tuple[int, ...] | None = None) -> PlanResult:
+    """Plan the motion from ``start`` to ``goal`` (bundled names or files: states or cases).
+
+    ``ik_select``: ``nearest`` (default) picks among equally accurate IK solutions of a goal case
+    the one nearest the start (paper fitness at most ``fitness_tol`` worse); ``best`` keeps the
+    IK's own. ``seed``, ``method``, ``iterations``: of :func:`~smsrs_plan.ik.solve.solve_ik` and the
+    path optimisation. ``dt_s``: trajectory sample period (s). ``knot_counts``: of
+    :func:`~smsrs_plan.pathopt.find_path` (default its own).
+    """
+    if ik_select not in IK_SELECT:
+        raise ValueError(f"ik_select must be one of {IK_SELECT}, not {ik_select!r}")
+    t0 = time.perf_counter()
+    s_kind, s_path, s_doc = resolve_endpoint(start, role="start")
+    g_kind, g_path, g_doc = resolve_endpoint(goal, role="goal")
+    chain = _chain_for(chain, [(s_path, s_doc), (g_path, g_doc)])
+    ik_options = {"method": method, "seed": seed, "iterations": iterations}
+
+    start_ik = None
+    if s_kind == "state":
+        q_start, start_ep = _state_endpoint(start, s_path, s_doc, chain, "start")
+    else:
+        s_case = case_from_document(s_path, s_doc, chain)
+        start_ik = _solve(build_fitness(s_case, chain, compiled=default_compiled(method)),
+                          **ik_options)
+        q_start = start_ik.q_rad
+        start_ep = Endpoint(name=_stem(str(start)), kind="case", source=str(s_path), case=s_case)
+
+    ik = ik_best = near = None
+    if g_kind == "state":
+        q_goal, goal_ep = _state_endpoint(goal, g_path, g_doc, chain, "goal")
+    else:
+        g_case = case_from_document(g_path, g_doc, chain)
+        goal_ep = Endpoint(name=_stem(str(goal)), kind="case", source=str(g_path), case=g_case)
+        fitness = build_fitness(g_case, chain, compiled=default_compiled(method))
+        ik = ik_best = _solve(fitness, **ik_options)
+        if ik_select == "nearest":
+            near = nearest_solution(fitness, ik_best.q_rad, q_start, fitness_tol=fitness_tol)
+            timing = dict(ik_best.timing_s, nearest=near.time_s,
+                          total=ik_best.timing_s["total"] + near.time_s)
+            ik = result_at(fitness, near.x, base=ik_best, timing_s=timing,
+                           ipopt_iterations=ik_best.ipopt_iterations
+                           + sum(r["iterations"] for r in near.runs))
+        q_goal = ik.q_rad
+    t_ik = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    direct_check = check_segment(chain, q_start, q_goal)
+    path = None
+    if direct_check.certified:
+        waypoints = np.vstack([q_start, q_goal])
+        check: MotionCheck = direct_check
+    else:
+        path = find_path(chain, q_start, q_goal, seed=seed, knot_counts=knot_counts)
+        if not path.success:
+            raise PlanningError(f"the straight motion is not collision-free ({direct_check.message}) "
+                                f"and {path.message}")
+        waypoints, check = path.waypoints_rad, path.check
+    t_path = time.perf_counter() - t1
+
+    t2 = time.perf_counter()
+    traj = plan_trajectory(waypoints, chain, dt_s=dt_s)
+    C = pair_clearances_m(chain, traj.q_rad)
+    varying = kinematics(chain).moving
+    sample_clearance = C.min(axis=1)
+    sample_clearance_varying = C[:, varying].min(axis=1) if varying.size else sample_clearance
+    t_traj = time.perf_counter() - t2
+    return PlanResult(
+        start=start_ep, goal=goal_ep, q_start_rad=q_start, q_goal_rad=q_goal, ik=ik,
+        ik_best=ik_best, nearest=near, start_ik=start_ik, ik_select=ik_select,
+        direct=bool(direct_check.certified), direct_check=direct_check, path=path,
+        waypoints_rad=waypoints, trajectory=traj, check=check, sample_clearance_m=sample_clearance,
+        sample_clearance_varying_m=sample_clearance_varying,
+        joint_motion_rad=q_goal - q_start, chain=chain, seed=seed, method=method,
+        iterations=iterations, fitness_tol=fitness_tol,
+        timing_s={"ik": t_ik, "path": t_path, "trajectory": t_traj,
+                  "total": time.perf_counter() - t0})
+
+
+def describe_plan(res: PlanResult) -> str:
+    """A terminal summary: task errors, joint motion, duration, clearance."""
+    lines = [f"plan {res.start.name} -> {res.goal.name} on chain {res.chain.name}"]
+    if res.start_ik is not None:
+        lines.append(f"start IK ({res.start_ik.case}): fitness {res.start_ik.fitness:.6e}")
+    if res.ik is not None:
+        lines.append(f"goal IK ({res.ik.case}, {res.ik.error_kind}): fitness {res.ik.fitness:.6e}, "
+                     f"selection {res.ik_select}")
+        if not res.ik.reached:
+            lines.append(f"  target not reached exactly (fitness > {res.ik.reached_tol:g}): the goal is "
+                         "the best compromise")
+        lines.append(f"  {'pair':<14}{'position error mm':>20}{'attitude error deg':>20}")
+        for p in res.ik.pairs:
+            lines.append(f"  {p['from'] + ' -> ' + p['to']:<14}{p['position_error_m'] * 1e3:>20.6g}"
+                         f"{p['attitude_error_deg']:>20.6g}")
+        unscored = {"attitude": "position", "position": "attitude"}.get(res.ik.error_kind)
+        if unscored:
+            article = "an" if res.ik.error_kind[0] in "aeiou" else "a"
+            lines.append(f"  ({unscored} errors are not part of {article} {res.ik.error_kind} task)")
+        if res.nearest is not None:
+            n = res.nearest
+            lines.append(f"  nearest solution: |q - q_start| {math.degrees(n.distance_rad):.2f} deg "
+                         f"(IK's own: {math.degrees(n.best_distance_rad):.2f} deg), fitness "
+                         f"{n.fun:.3e} (IK's own: {n.best_fun:.3e})")
+    dq = np.degrees(np.abs(res.joint_motion_rad))
+    k = int(np.argmax(dq))
+    lines.append(f"joint motion: total {dq.sum():.2f} deg, largest {dq[k]:.2f} deg "
+                 f"({res.chain.joint_names[k]}); per joint, deg:")
+    signed = np.degrees(res.joint_motion_rad)
+    names = res.chain.joint_names
+    for side in ("a", "b"):
+        cols = [i for i, n in enumerate(names) if n.startswith(f"q{side}")]
+        lines.append(f"  side {side}: " + " ".join(f"{signed[i]:+.1f}" for i in cols))
+    tr = res.trajectory
+    segs = len(res.waypoints_rad) - 1
+    how = "straight segment" if res.direct else f"{segs} straight segments (path optimisation)"
+    lines.append(f"trajectory: {tr.duration_s:.2f} s, {how}, {tr.t_s.size} samples every {tr.dt_s:g} s")
+    c = res.check
+    lines.append(f"clearance over the motion: min {c.min_clearance_m * 1e3:.3f} mm "
+                 f"({c.worst_pair[0]}-{c.worst_pair[1]}), certified >= "
+                 f"{c.clearance_lower_bound_m * 1e3:.3f} mm: "
+                 f"{'collision-free' if c.certified else 'NOT certified'}")
+    return "\n".join(lines)

@@ -1,0 +1,99 @@
+"""Joint trajectories with ruckig: rest to rest, phase-synchronised, jerk-limited, time-optimal.
+
+Every segment between two waypoints is one ruckig offline calculation (``Ruckig.calculate`` into
+a ``Trajectory``) from rest to rest with ``Synchronization.Phase``: all joints follow one
+time profile scaled to their own displacement, so the motion in joint space is the straight
+segment between the waypoints (which is what :mod:`smsrs_plan.motion_check` certifies). Through
+several waypoints the satellite comes to rest at each one: the open-source ruckig computes
+state-to-state motions only, and resting there keeps the path exactly piecewise straight.
+
+Angles in radians, times in seconds; per-joint limits in rad/s, rad/s², rad/s³.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
+from scipy.optimize import OptimizeResult
+
+from ..model.chain import Chain
+
+__all__ = ["TrajectoryResult", "segment", "plan_trajectory"]
+
+
+class TrajectoryResult(OptimizeResult):
+    """A sampled joint trajectory through waypoints.
+
+    - ``t_s`` (N,): sample times, seconds: ``0, dt, 2·dt, ...`` and the final time
+    - ``q_rad``, ``qd_rad_s``, ``qdd_rad_s2`` (N, n_joints): position, velocity, acceleration
+    - ``duration_s``; ``segment_durations_s`` (one per segment); ``segment_start_s``
+    - ``waypoints_rad`` (K, n_joints); ``dt_s``
+    - ``independent_min_durations_s`` (per segment, per joint): the time-optimal duration of each
+      joint alone, as ruckig reports it (the segment lasts as long as the slowest joint needs)
+    """
+
+
+def _limits(chain: Chain) -> tuple[list, list, list]:
+    return (chain.velocity_max_rad_s.tolist(), chain.acceleration_max_rad_s2.tolist(),
+            chain.jerk_max_rad_s3.tolist())
+
+
+def segment(q0_rad: np.ndarray, q1_rad: np.ndarray, *, velocity_max_rad_s: np.ndarray,
+            acceleration_max_rad_s2: np.ndarray, jerk_max_rad_s3: np.ndarray) -> Trajectory:
+    """The ruckig trajectory from rest at ``q0_rad`` to rest at ``q1_rad`` (phase-synchronised)."""
+    q0 = np.asarray(q0_rad, float)
+    n = q0.size
+    inp = InputParameter(n)
+    inp.current_position = q0.tolist()
+    inp.current_velocity = [0.0] * n
+    inp.current_acceleration = [0.0] * n
+    inp.target_position = np.asarray(q1_rad, float).tolist()
+    inp.target_velocity = [0.0] * n
+    inp.target_acceleration = [0.0] * n
+    inp.max_velocity = np.asarray(velocity_max_rad_s, float).tolist()
+    inp.max_acceleration = np.asarray(acceleration_max_rad_s2, float).tolist()
+    inp.max_jerk = np.asarray(jerk_max_rad_s3, float).tolist()
+    inp.synchronization = Synchronization.Phase
+    traj = Trajectory(n)
+    result = Ruckig(n).calculate(inp, traj)
+    if result not in (Result.Working, Result.Finished):
+        raise RuntimeError(f"ruckig could not compute the segment: {result}")
+    return traj
+
+
+def plan_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: float = 0.1) -> TrajectoryResult:
+    """Rest-to-rest ruckig segments through ``waypoints_rad`` (K, n_joints), sampled every ``dt_s``.
+
+    The limits are the chain's per-joint velocity, acceleration and jerk limits. The first sample
+    is the first waypoint and the last sample the last waypoint, exactly (ruckig reaches them to
+    rounding; the end points are set to the waypoints' values).
+    """
+    if not dt_s > 0:
+        raise ValueError(f"dt_s must be positive, not {dt_s}")
+    W = np.atleast_2d(np.asarray(waypoints_rad, float))
+    vmax, amax, jmax = _limits(chain)
+    trajs = [segment(W[k], W[k + 1], velocity_max_rad_s=vmax, acceleration_max_rad_s2=amax,
+                     jerk_max_rad_s3=jmax) for k in range(len(W) - 1)]
+    durations = np.array([tr.duration for tr in trajs])
+    starts = np.r_[0.0, np.cumsum(durations)[:-1]] if trajs else np.zeros(0)
+    total = float(durations.sum())
+    n_steps = int(np.floor(total / dt_s + 1e-9))
+    t = np.arange(n_steps + 1) * dt_s
+    if total - t[-1] > 1e-9 * max(1.0, total):
+        t = np.r_[t, total]
+    n = W.shape[1]
+    Q, V, A = (np.empty((t.size, n)) for _ in range(3))
+    for i, ti in enumerate(t):
+        if not trajs:
+            Q[i], V[i], A[i] = W[0], 0.0, 0.0
+            continue
+        k = min(int(np.searchsorted(starts, ti, side="right")) - 1, len(trajs) - 1)
+        p, v, a = trajs[k].at_time(min(ti - starts[k], durations[k]))
+        Q[i], V[i], A[i] = p, v, a
+    Q[0], V[0], A[0] = W[0], 0.0, 0.0
+    Q[-1], V[-1], A[-1] = W[-1], 0.0, 0.0
+    return TrajectoryResult(
+        t_s=t, q_rad=Q, qd_rad_s=V, qdd_rad_s2=A, duration_s=total,
+        segment_durations_s=durations.tolist(), segment_start_s=starts.tolist(),
+        waypoints_rad=W, dt_s=float(dt_s),
+        independent_min_durations_s=[list(tr.independent_min_durations) for tr in trajs])

@@ -1,0 +1,131 @@
+"""smsrs-plan bench: CSV, tables computed from a CSV, histories, figures, bad input."""
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from smsrs_plan.bench.runs import CSV_FIELDS, load_histories, parse_algorithms, read_runs
+from smsrs_plan.bench.tables import statistics, tables_markdown
+from smsrs_plan.cli import main
+from smsrs_plan.model.files import InputError
+
+
+def _csv_rows(path):
+    with open(path, newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_bench_cli_writes_csv_tables_histories_and_figures(tmp_path, capsys):
+    out = tmp_path / "bench"
+    code = main(["bench", "--cases", "case1,case3", "--algorithms", "shcp,de,ipopt",
+                 "--runs", "2", "--iterations", "4", "--jobs", "2", "--out", str(out)])
+    assert code == 0
+    rows = _csv_rows(out / "runs.csv")
+    assert len(rows) == 2 * 3 * 2
+    assert list(rows[0]) == list(CSV_FIELDS)
+    assert {(r["case"], r["algorithm"], r["seed"]) for r in rows} == {
+        (c, a, s) for c in ("case1", "case3") for a in ("shcp", "de", "ipopt") for s in ("0", "1")}
+    for r in rows:
+        assert math.isfinite(float(r["best_fitness"])) and len(r["q_deg"].split()) == 24
+        if r["algorithm"] == "shcp":
+            assert int(r["evaluations"]) == 4 * 40
+    tables = (out / "tables.md").read_text()
+    assert "## case1" in tables and "## case3" in tables
+    assert "| SHCP |" in tables and "| IPOPT multistart |" in tables
+    assert "8.29e-03" in tables  # the paper's SHCP mean for f1, beside ours
+    hist = load_histories(out / "history_case1.npz")
+    assert set(hist) == {(a, s) for a in ("shcp", "de") for s in (0, 1)}
+    assert hist[("shcp", 0)]["best_f"].size == 4
+    for name in ("convergence_case1_iteration.png", "convergence_case3_evaluations.png",
+                 "shcp_segments_case1.png", "configurations_case3.png"):
+        assert (out / name).stat().st_size > 10_000
+    err = capsys.readouterr().err
+    assert "[12/12]" in err  # progress on stderr
+
+
+def test_equal_evaluations_budget(tmp_path):
+    out = tmp_path / "b"
+    assert main(["bench", "--cases", "case3", "--algorithms", "cma,abc,psoboa", "--runs", "1",
+                 "--evaluations", "300", "--jobs", "1", "--out", str(out), "--no-plots"]) == 0
+    rows = _csv_rows(out / "runs.csv")
+    assert [int(r["evaluations"]) for r in rows] == [300, 300, 300]
+    assert {r["budget"] for r in rows} == {"evaluations"}
+    assert "300 fitness evaluations per run" in (out / "tables.md").read_text()
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--algorithms", "shcp,nosuch"], "--algorithms: nosuch: unknown method"),
+    (["--cases", "case9"], "case9"),
+    (["--cases", ","], "--cases: no case given"),
+])
+def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, argv, needle):
+    out = tmp_path / "never"
+    assert main(["bench", "--runs", "1", "--iterations", "2", "--out", str(out)] + argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("smsrs-plan: error:") and needle in err[-1]
+    assert not out.exists()
+
+
+def test_parse_algorithms_groups():
+    assert len(parse_algorithms("paper")) == 16
+    assert parse_algorithms("shcp,paper")[0] == "shcp"
+    assert len(parse_algorithms("all")) == 16 + 17
+    assert parse_algorithms("de+ipopt,ipopt") == ("de+ipopt", "ipopt")
+
+
+def _write_csv(path, values):
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=CSV_FIELDS)
+        w.writeheader()
+        for algorithm, label, seed, f, collided in values:
+            w.writerow({"case": "case1", "algorithm": algorithm, "label": label, "seed": seed,
+                        "budget": "iterations", "iterations": 1000, "best_fitness": f,
+                        "pose_error": f, "collision_penalty": 0.0, "collided": collided,
+                        "min_clearance_m": 0.1, "evaluations": 40000, "ipopt_iterations": 0,
+                        "wall_time_s": 1.5, "global_time_s": 1.5, "polish_time_s": 0.0,
+                        "q_deg": " ".join(["0"] * 24)})
+
+
+def test_tables_are_computed_from_a_given_csv(tmp_path):
+    path = tmp_path / "runs.csv"
+    _write_csv(path, [("de", "DE", 0, 4.0, 0), ("de", "DE", 1, 1.0, 0), ("de", "DE", 2, 2.0, 1),
+                      ("de", "DE", 3, 3.0, 0), ("spso", "SPSO", 0, 1e-5, 0),
+                      ("spso", "SPSO", 1, 3e-5, 0)])
+    rows = read_runs(path)
+    s = statistics(r["best_fitness"] for r in rows if r["algorithm"] == "de")
+    assert s == {"mean": 2.5, "best": 1.0, "worst": 4.0, "std": pytest.approx(np.sqrt(5 / 3)),
+                 "median": 2.5, "runs": 4}
+    text = tables_markdown(rows)
+    de_line = next(line for line in text.splitlines() if line.startswith("| DE |"))
+    cells = [c.strip() for c in de_line.strip("|").split("|")]
+    assert cells[1:6] == ["2.5", "1", "4", "1.29", "2.5"]
+    assert cells[6] == "1/4"
+    assert cells[9:14] == ["0.0438", "7.53e-03", "0.0867", "0.0257", "0.0485"]  # paper, Table 4
+    spso = next(line for line in text.splitlines() if line.startswith("| SPSO |"))
+    assert "2.00e-05" in spso and spso.rstrip(" |").endswith("–")  # Table 3 is lost
+
+
+def test_read_runs_rejects_a_foreign_csv(tmp_path):
+    path = tmp_path / "x.csv"
+    path.write_text("a,b\n1,2\n")
+    with pytest.raises(InputError, match="not a bench CSV"):
+        read_runs(path)
+
+
+def test_paper_columns_only_where_the_paper_gives_numbers(tmp_path):
+    path = tmp_path / "runs.csv"
+    _write_csv(path, [("ipopt", "IPOPT multistart", 0, 1e-15, 0),
+                      ("ipopt", "IPOPT multistart", 1, 2e-15, 0)])
+    text = tables_markdown(read_runs(path))
+    assert "| IPOPT multistart |" in text and "paper mean" not in text
+
+
+def test_equal_evaluations_bind_for_shcp_and_abc(tmp_path):
+    out = tmp_path / "b"
+    assert main(["bench", "--cases", "case1", "--algorithms", "shcp,abc,ipopt", "--runs", "1",
+                 "--evaluations", "2000", "--jobs", "1", "--out", str(out), "--no-plots"]) == 0
+    rows = {r["algorithm"]: r for r in _csv_rows(out / "runs.csv")}
+    assert int(rows["shcp"]["evaluations"]) == int(rows["abc"]["evaluations"]) == 2000
+    assert int(rows["ipopt"]["evaluations"]) == 0

@@ -1,0 +1,75 @@
+"""The compiled batch fitness: same values as the CasADi VM, cached on disk, VM fallback."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from smsrs_plan import load_case
+from smsrs_plan.model import compiled
+from smsrs_plan.model.fitness import build_fitness, compiled_chunk
+
+pytestmark = pytest.mark.filterwarnings("ignore:.*rotation projected:UserWarning")
+
+
+@pytest.fixture
+def fresh_cache(tmp_path, monkeypatch):
+    """An empty cache folder, no in-process memo of compiled functions, no fallback said yet."""
+    monkeypatch.setenv(compiled.CACHE_ENV, str(tmp_path / "cache"))
+    monkeypatch.setitem(compiled._state, "warned", False)
+    compiled_chunk.cache_clear()
+    yield tmp_path / "cache"
+    compiled_chunk.cache_clear()
+
+
+def _population(n, seed=0):
+    rng = np.random.default_rng(seed)
+    fit = build_fitness(load_case("case1"), compiled=False)
+    return fit.lower_rad + (fit.upper_rad - fit.lower_rad) * rng.random((n, fit.n_joints))
+
+
+def test_compiled_values_equal_vm_and_cache_is_reused(fresh_cache, monkeypatch):
+    Q = _population(777)  # not a multiple of the chunk: exercises the padding
+    vm = build_fitness(load_case("case1"), compiled=False)
+    before = compiled.compilations()
+    fast = build_fitness(load_case("case1"))
+    f_fast, f_vm = fast.batch(Q), vm.batch(Q)
+    assert compiled.compilations() == before + 1
+    assert len(list(fresh_cache.glob("*.so"))) == 1
+    assert fast.evaluations == vm.evaluations == 777
+    assert np.any(f_vm >= 1e4) and np.any(f_vm < 1e4)  # colliding and free points both present
+    np.testing.assert_allclose(f_fast, f_vm, rtol=1e-13, atol=0)
+    np.testing.assert_allclose(fast.batch(Q[:5]), [vm(q) for q in Q[:5]], rtol=1e-13, atol=0)
+
+    # a second build (new process: no memo) loads the cached library; no compiler is needed
+    compiled_chunk.cache_clear()
+    monkeypatch.setenv("CC", str(fresh_cache / "no-such-compiler"))
+    case = load_case("case1")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        again = build_fitness(case).batch(Q)
+    assert compiled.compilations() == before + 1
+    np.testing.assert_array_equal(again, f_fast)
+
+
+def test_falls_back_to_vm_without_compiler_and_says_so_once(fresh_cache, monkeypatch):
+    monkeypatch.setenv("CC", str(fresh_cache / "no-such-compiler"))
+    Q = _population(50, seed=1)
+    with pytest.warns(UserWarning, match="virtual machine") as caught:
+        f1 = build_fitness(load_case("case1")).batch(Q)
+        compiled_chunk.cache_clear()
+        build_fitness(load_case("case3")).batch(Q)
+    assert sum("virtual machine" in str(w.message) for w in caught) == 1
+    assert not list(fresh_cache.glob("*.so"))
+    np.testing.assert_array_equal(f1, build_fitness(load_case("case1"), compiled=False).batch(Q))
+
+
+def test_global_search_is_the_same_on_compiled_and_vm(fresh_cache):
+    from smsrs_plan.search.shcp import shcp
+
+    runs = []
+    for is_compiled in (True, False):
+        fit = build_fitness(load_case("case1"), compiled=is_compiled)
+        runs.append(shcp(fit.batch, fit.lower_rad, fit.upper_rad, iterations=80, seed=3))
+    assert runs[0].fun == runs[1].fun and runs[0].nfev == runs[1].nfev
+    np.testing.assert_array_equal(runs[0].x, runs[1].x)

@@ -1,0 +1,144 @@
+"""`smsrs-plan plan`: the files it writes, the PNGs, the summary, and its errors (exit 2 and 3)."""
+
+import csv
+import json
+import struct
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from smsrs_plan import cli
+from smsrs_plan.planning import pathopt
+from smsrs_plan.planning.figures import CONFIGURATION_SIZE_PX, TRAJECTORY_SIZE_PX
+
+ROOT = Path(__file__).resolve().parents[2]
+DATA = Path(__file__).resolve().parents[1] / "data"
+
+FAST = ["--iterations", "150"]
+
+
+def png_size(path):
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR"
+    return struct.unpack(">II", data[16:24])
+
+
+@pytest.fixture(scope="module")
+def case1_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("plan") / "case1"
+    code = cli.main(["plan", "--from", "current", "--to", "case1", "--out", str(out), *FAST])
+    return code, out
+
+
+def test_writes_the_four_files(case1_run):
+    code, out = case1_run
+    assert code == 0
+    assert sorted(p.name for p in out.iterdir()) == ["configuration.png", "plan.json",
+                                                     "trajectory.csv", "trajectory.png"]
+
+
+def test_pngs_are_images_of_the_expected_size(case1_run):
+    _, out = case1_run
+    assert png_size(out / "configuration.png") == CONFIGURATION_SIZE_PX
+    assert png_size(out / "trajectory.png") == TRAJECTORY_SIZE_PX
+    for name in ("configuration.png", "trajectory.png"):
+        assert (out / name).stat().st_size > 20_000  # drawn, not blank
+
+
+def test_csv_columns_and_values(case1_run, chain):
+    _, out = case1_run
+    with open(out / "trajectory.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    header, data = rows[0], np.array(rows[1:], dtype=float)
+    assert header[0] == "t_s" and len(header) == 1 + 3 * 24
+    assert header[1:4] == ["qa1_q_deg", "qa1_qd_deg_s", "qa1_qdd_deg_s2"]
+    assert header[-3:] == ["qb12_q_deg", "qb12_qd_deg_s", "qb12_qdd_deg_s2"]
+    doc = json.loads((out / "plan.json").read_text())
+    q = data[:, 1::3]
+    np.testing.assert_array_equal(q[0], doc["start"]["q_deg"])
+    np.testing.assert_allclose(q[-1], doc["ik"]["q_deg"], rtol=0, atol=1e-12)
+    assert data[-1, 0] == pytest.approx(doc["duration_s"])
+    assert np.all(np.abs(data[:, 2::3]) <= np.degrees(chain.velocity_max_rad_s) * (1 + 1e-9))
+
+
+def test_plan_json_content(case1_run):
+    _, out = case1_run
+    doc = json.loads((out / "plan.json").read_text())
+    for key in ("start", "goal", "ik", "duration_s", "min_clearance_m", "segments", "limits",
+                "seed", "versions", "ik_select", "joint_motion_deg"):
+        assert key in doc
+    assert doc["ik"]["case"] == "case1" and doc["ik"]["success"]
+    assert set(doc["ik"]) >= {"q_deg", "fitness", "pairs", "collision_free", "min_clearance_m"}
+    assert doc["ik_select"]["mode"] == "nearest"
+    assert doc["collision_free_certified"] and doc["min_clearance_m"] > 0
+    assert doc["segments"] == len(doc["waypoints_q_deg"]) - 1
+    assert doc["limits"]["velocity_max_deg_s"] == pytest.approx([10.0] * 24)
+    assert {"ruckig", "casadi", "numpy", "matplotlib"} <= set(doc["versions"])
+
+
+def test_summary_and_json_on_stdout(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert cli.main(["plan", "--from", "current", "--to", "case3", "--out", str(out), *FAST]) == 0
+    text = capsys.readouterr().out
+    assert "joint motion" in text and "clearance" in text and str(out) in text
+    assert cli.main(["plan", "--from", "current", "--to", "case3", "--out", str(out), "--json",
+                     *FAST]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed == json.loads((out / "plan.json").read_text())
+
+
+def test_default_out_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["plan", "--from", "current", "--to", str(DATA / "crossing_goal.toml")]) == 0
+    assert (tmp_path / "out" / "current-to-crossing_goal" / "plan.json").is_file()
+
+
+def test_no_path_exits_3_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(pathopt, "KNOT_COUNTS", ())
+    out = tmp_path / "nothing"
+    code = cli.main(["plan", "--from", str(DATA / "crossing_start.toml"),
+                     "--to", str(DATA / "crossing_goal.toml"), "--out", str(out)])
+    assert code == 3
+    assert "no collision-free path" in capsys.readouterr().err
+    assert not out.exists() and not list(tmp_path.iterdir())
+
+
+def test_rewrite_replaces_an_old_plan(tmp_path):
+    out = tmp_path / "again"
+    out.mkdir()
+    (out / "plan.json").write_text("{}")
+    args = ["plan", "--from", str(DATA / "crossing_goal.toml"), "--to", "current", "--out", str(out)]
+    assert cli.main(args) == 0
+    assert json.loads((out / "plan.json").read_text())["goal"]["name"] == "current"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--from", "no_such_state", "--to", "case1"], "no such"),
+    (["--from", "current", "--to", "case1", "--chain", "no_such_chain"], "no such chain"),
+    (["--from", str(ROOT / "cases" / "smsrs9.toml"), "--to", "case1"], "state file"),
+])
+def test_bad_input_exits_2(tmp_path, capsys, args, message):
+    out = tmp_path / "x"
+    assert cli.main(["plan", *args, "--out", str(out), *FAST]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("smsrs-plan: error:") and message in err[0]
+    assert not out.exists()
+
+
+def test_colliding_start_exits_2(tmp_path, capsys):
+    bad = tmp_path / "folded.json"
+    q = [0.0] * 24
+    q[0] = q[12] = 90.0
+    bad.write_text(json.dumps({"q_deg": q}))
+    assert cli.main(["plan", "--from", str(bad), "--to", "case1", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "folded.json: q_deg:" in err and "overlap" in err and "Traceback" not in err
+
+
+def test_bad_dt_exits_2(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["plan", "--from", "current", "--to", "case1", "--dt", "0"])
+    assert exc.value.code == 2
+    assert "--dt" in capsys.readouterr().err

@@ -1,0 +1,68 @@
+"""ruckig segments: straight in joint space, time-optimal, within every limit at every sample."""
+
+import numpy as np
+import pytest
+
+from smsrs_plan.planning.trajectory import plan_trajectory
+
+
+@pytest.fixture
+def segment_ends(chain):
+    rng = np.random.default_rng(11)
+    lo, hi = chain.q_min_rad, chain.q_max_rad
+    return lo + (hi - lo) * rng.random(lo.size), lo + (hi - lo) * rng.random(lo.size)
+
+
+def test_segment_is_straight_and_time_optimal(single_joint_duration, chain, segment_ends):
+    q0, q1 = segment_ends
+    tr = plan_trajectory(np.vstack([q0, q1]), chain, dt_s=0.05)
+    # phase synchronisation: every sample is q0 + sigma(t) * (q1 - q0), one sigma for all joints
+    d = q1 - q0
+    sigma = (tr.q_rad - q0) @ d / (d @ d)
+    np.testing.assert_allclose(tr.q_rad, q0 + sigma[:, None] * d, atol=1e-12)
+    assert np.all(np.diff(sigma) >= -1e-12)
+    # as long as the slowest joint alone needs, no longer
+    alone = [single_joint_duration(q0[k], q1[k], chain.velocity_max_rad_s[k],
+                                   chain.acceleration_max_rad_s2[k], chain.jerk_max_rad_s3[k])
+             for k in range(q0.size)]
+    assert tr.duration_s == pytest.approx(max(alone), rel=1e-9)
+    np.testing.assert_allclose(tr.independent_min_durations_s[0], alone, rtol=1e-9)
+
+
+def test_samples_start_and_end_exactly_at_rest(chain, segment_ends):
+    q0, q1 = segment_ends
+    tr = plan_trajectory(np.vstack([q0, q1]), chain, dt_s=0.1)
+    np.testing.assert_array_equal(tr.q_rad[0], q0)
+    np.testing.assert_array_equal(tr.q_rad[-1], q1)
+    assert not tr.qd_rad_s[0].any() and not tr.qd_rad_s[-1].any()
+    assert tr.t_s[-1] == pytest.approx(tr.duration_s)
+    np.testing.assert_allclose(np.diff(tr.t_s)[:-1], 0.1)
+
+
+def test_limits_hold_at_every_sample(assert_within_limits, chain, segment_ends):
+    q0, q1 = segment_ends
+    assert_within_limits(plan_trajectory(np.vstack([q0, q1]), chain, dt_s=0.02), chain)
+
+
+def test_waypoints_rest_and_segments_add_up(assert_within_limits, chain, segment_ends):
+    q0, q2 = segment_ends
+    q1 = np.zeros_like(q0)
+    W = np.vstack([q0, q1, q2])
+    tr = plan_trajectory(W, chain, dt_s=0.05)
+    one = plan_trajectory(W[:2], chain).duration_s
+    two = plan_trajectory(W[1:], chain).duration_s
+    assert tr.duration_s == pytest.approx(one + two)
+    assert tr.segment_start_s == pytest.approx([0.0, one])
+    # inside each segment the samples lie on that segment's straight line
+    for k, (a, b) in enumerate(zip(W[:-1], W[1:])):
+        t0, t1 = tr.segment_start_s[k], tr.segment_start_s[k] + tr.segment_durations_s[k]
+        inside = (tr.t_s >= t0) & (tr.t_s <= t1)
+        d = b - a
+        s = (tr.q_rad[inside] - a) @ d / (d @ d)
+        np.testing.assert_allclose(tr.q_rad[inside], a + s[:, None] * d, atol=1e-9)
+    assert_within_limits(tr, chain)
+
+
+def test_bad_dt(chain, segment_ends):
+    with pytest.raises(ValueError):
+        plan_trajectory(np.vstack(segment_ends), chain, dt_s=0.0)
