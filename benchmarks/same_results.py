@@ -1,0 +1,158 @@
+"""Do two versions of the project give the same numbers? Record them, then compare two records.
+
+    python benchmarks/same_results.py record out/before.json     # on the old code
+    python benchmarks/same_results.py record out/after.json      # on the new code
+    python benchmarks/same_results.py compare out/before.json out/after.json
+
+``record`` runs, each as a whole ``smsrs-plan`` process (the command line is the interface both
+versions share): ``ik case1..3 --json`` for seeds 0-9 with the methods ``fast`` and
+``shcp+ipopt``; ``plan --from current --to case1..3 --json``; ``bench --runs 2 --iterations 50``
+over every algorithm on case1..3. Wall times, versions and paths are left out of the record.
+``compare`` prints, per quantity, whether it is bit-identical and else the largest difference.
+Options: ``--seeds N`` (default 10), ``--quick`` (seeds 0-1, bench on case1 only).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+CLI = [sys.executable, "-m", "smsrs_plan.cli"]
+_VOLATILE = {"timing_s", "versions", "time_s", "source", "wall_time_s", "global_time_s",
+             "polish_time_s", "seconds", "files", "elapsed_s"}
+
+
+def _strip(value):
+    """The record without wall times, versions and file paths."""
+    if isinstance(value, dict):
+        return {k: _strip(v) for k, v in value.items() if k not in _VOLATILE}
+    if isinstance(value, list):
+        return [_strip(v) for v in value]
+    return value
+
+
+def _run(args: list[str]) -> tuple[int, str]:
+    proc = subprocess.run(CLI + args, capture_output=True, text=True, cwd=ROOT)
+    if proc.returncode not in (0, 1):
+        raise SystemExit(f"{' '.join(args)} failed ({proc.returncode}): {proc.stderr.strip()}")
+    return proc.returncode, proc.stdout
+
+
+def record(path: Path, seeds: int, quick: bool) -> None:
+    out: dict = {"ik": {}, "plan": {}, "bench": []}
+    t0 = time.perf_counter()
+    for case in ("case1", "case2", "case3"):
+        for method in ("fast", "shcp+ipopt"):
+            for seed in range(seeds):
+                code, text = _run(["ik", case, "--method", method, "--seed", str(seed), "--json"])
+                out["ik"][f"{case}/{method}/{seed}"] = {"exit": code, **_strip(json.loads(text))}
+                print(f"ik {case} {method} seed {seed}: exit {code}", file=sys.stderr)
+    with tempfile.TemporaryDirectory() as tmp:
+        for case in ("case1", "case2", "case3"):
+            code, text = _run(["plan", "--from", "current", "--to", case, "--json",
+                               "--out", str(Path(tmp) / case)])
+            out["plan"][case] = {"exit": code, **_strip(json.loads(text))}
+            print(f"plan current -> {case}: exit {code}", file=sys.stderr)
+        cases = "case1" if quick else "case1,case2,case3"
+        bench = Path(tmp) / "bench"
+        _run(["bench", "--cases", cases, "--runs", "2", "--iterations", "50", "--jobs", "2",
+              "--no-plots", "--out", str(bench)])
+        with open(bench / "runs.csv", newline="") as fh:
+            out["bench"] = [_strip(row) for row in csv.DictReader(fh)]
+    out["record_time_s"] = time.perf_counter() - t0
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=1) + "\n")
+    print(f"recorded {len(out['ik'])} IK runs, {len(out['plan'])} plans, {len(out['bench'])} bench "
+          f"runs in {out['record_time_s']:.0f} s -> {path}")
+
+
+def _leaves(value, prefix=""):
+    if isinstance(value, dict):
+        for k, v in value.items():
+            yield from _leaves(v, f"{prefix}.{k}" if prefix else k)
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            yield from _leaves(v, f"{prefix}[{i}]")
+    else:
+        yield prefix, value
+
+
+def _number(v):
+    if isinstance(v, bool):
+        return None
+    if isinstance(v, (int, float)):
+        return float(v)
+    if isinstance(v, str):
+        try:
+            parts = [float(p) for p in v.split()]
+        except ValueError:
+            return None
+        return parts if len(parts) > 1 else (parts[0] if parts else None)
+    return None
+
+
+def compare(a_path: Path, b_path: Path) -> int:
+    a, b = json.loads(a_path.read_text()), json.loads(b_path.read_text())
+    a.pop("record_time_s", None)
+    b.pop("record_time_s", None)
+    la, lb = dict(_leaves(a)), dict(_leaves(b))
+    only_a = sorted(set(la) - set(lb))
+    only_b = sorted(set(lb) - set(la))
+    differ = []
+    for key in sorted(set(la) & set(lb)):
+        va, vb = la[key], lb[key]
+        if va == vb:
+            continue
+        na, nb = _number(va), _number(vb)
+        if isinstance(na, list) and isinstance(nb, list) and len(na) == len(nb):
+            diff = max(abs(x - y) for x, y in zip(na, nb))
+        elif isinstance(na, float) and isinstance(nb, float):
+            diff = abs(na - nb)
+        else:
+            diff = math.nan
+        differ.append((key, va, vb, diff))
+    groups: dict[str, list] = {}
+    for key, *rest in differ:
+        groups.setdefault(key.split(".")[0].split("[")[0], []).append((key, *rest))
+    print(f"{len(la)} recorded values in {a_path.name}, {len(lb)} in {b_path.name}")
+    print(f"identical: {len(set(la) & set(lb)) - len(differ)}; differ: {len(differ)}; "
+          f"only in {a_path.name}: {len(only_a)}; only in {b_path.name}: {len(only_b)}")
+    for group, items in groups.items():
+        numeric = [d for *_, d in items if not math.isnan(d)]
+        print(f"  {group}: {len(items)} differ, largest numeric difference "
+              f"{max(numeric) if numeric else float('nan'):.3g}")
+        for key, va, vb, d in sorted(items, key=lambda t: -(0 if math.isnan(t[3]) else t[3]))[:5]:
+            print(f"    {key}: {str(va)[:60]} -> {str(vb)[:60]} (diff {d:.3g})")
+    for label, keys in ((a_path.name, only_a), (b_path.name, only_b)):
+        if keys:
+            print(f"  only in {label}: " + ", ".join(keys[:8]) + (" ..." if len(keys) > 8 else ""))
+    return 0 if not differ and not only_a else 1
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="what", required=True)
+    r = sub.add_parser("record")
+    r.add_argument("out", type=Path)
+    r.add_argument("--seeds", type=int, default=10)
+    r.add_argument("--quick", action="store_true")
+    c = sub.add_parser("compare")
+    c.add_argument("a", type=Path)
+    c.add_argument("b", type=Path)
+    args = p.parse_args()
+    if args.what == "record":
+        record(args.out, 2 if args.quick else args.seeds, args.quick)
+        return 0
+    return compare(args.a, args.b)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
