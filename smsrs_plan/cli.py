@@ -1,22 +1,43 @@
 """The ``smsrs-plan`` command line.
 
-Bad input (a file, a field, a value) prints one line ``smsrs-plan: error: ...`` and exits 2.
-``plan`` exits 3 when no plan exists (no collision-free IK solution or path); nothing is written.
+Every exit code means one thing (:data:`EXIT_CODES`, listed in ``--help``): 0 done; 1 ``ik``
+gave a best compromise (the target cannot be met); 2 bad input (a file, a field, a value: one
+line ``smsrs-plan: error: ...``); 3 no plan exists; 4 an output cannot be written; 70 an
+internal error (one line; the traceback with ``--verbose``); 130 interrupted. On every code but
+0 and 1 nothing is written.
+
+Messages go to stderr through the ``smsrs_plan`` logger: progress at INFO, warnings as
+``smsrs-plan: warning: ...``; ``--quiet`` keeps only errors, ``--verbose`` adds debug lines.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import os
 import sys
+import traceback
 import warnings
 from pathlib import Path
 
-from .model.files import InputError
+from .model.files import InputError, OutputError
 
-__all__ = ["main"]
+__all__ = ["main", "build_parser", "EXIT_CODES"]
+
+EXIT_OK, EXIT_COMPROMISE, EXIT_INPUT, EXIT_NO_PLAN, EXIT_OUTPUT = 0, 1, 2, 3, 4
+EXIT_INTERNAL, EXIT_INTERRUPTED = 70, 130
+EXIT_CODES = {
+    EXIT_OK: "done",
+    EXIT_COMPROMISE: "ik: the target cannot be met, the answer is the best compromise",
+    EXIT_INPUT: "bad input: one line names the file or option, the field and what is wrong",
+    EXIT_NO_PLAN: "plan: no collision-free plan exists (nothing is written)",
+    EXIT_OUTPUT: "an output cannot be written (one line: which path, why; nothing is written)",
+    EXIT_INTERNAL: "internal error (one line; the traceback with --verbose)",
+    EXIT_INTERRUPTED: "interrupted",
+}
+log = logging.getLogger("smsrs_plan")
 
 
 def _ik(args: argparse.Namespace) -> int:
@@ -32,7 +53,7 @@ def _ik(args: argparse.Namespace) -> int:
         print(json.dumps(res.to_json_dict(), indent=2))
     else:
         print(describe(res))
-    return 0 if res.success else 1
+    return EXIT_OK if res.success else EXIT_COMPROMISE
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -56,7 +77,7 @@ def _bench(args: argparse.Namespace) -> int:
         written += plot_bench(args.out)
     for path in written:
         print(path)
-    return 0
+    return EXIT_OK
 
 
 def _plan(args: argparse.Namespace) -> int:
@@ -71,7 +92,7 @@ def _plan(args: argparse.Namespace) -> int:
                    method=args.method, iterations=args.iterations, dt_s=args.dt)
     except PlanningError as err:
         print(f"smsrs-plan: no plan: {err}", file=sys.stderr)
-        return 3
+        return EXIT_NO_PLAN
     from .planning.figures import configuration_figure, png_bytes, trajectory_figure  # matplotlib only here
 
     doc = plan_document(res)
@@ -87,7 +108,7 @@ def _plan(args: argparse.Namespace) -> int:
     else:
         print(describe_plan(res))
         print(where)
-    return 0
+    return EXIT_OK
 
 
 def _stem(ref: str) -> str:
@@ -136,13 +157,43 @@ def _add_ik_options(parser: argparse.ArgumentParser, *, chain_default: str) -> N
                         help="iterations of the global search (default 1000, as in the paper)")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2) instead of a usage block."""
+
+    def error(self, message: str):
+        text = " ".join(message.split())  # one line, whatever the value held
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {text} (see {self.prog} --help)\n")
+
+
+def _exit_code_text() -> str:
+    return "exit codes:\n" + "\n".join(f"  {code:>3}  {text}" for code, text in EXIT_CODES.items())
+
+
+def _common_options() -> argparse.ArgumentParser:
+    """--quiet and --verbose, accepted by every command."""
+    common = argparse.ArgumentParser(add_help=False)
+    group = common.add_mutually_exclusive_group()
+    group.add_argument("-q", "--quiet", action="store_true",
+                       help="print only errors (no warnings, no progress)")
+    group.add_argument("-v", "--verbose", action="store_true",
+                       help="print debug lines too, and the traceback of an internal error")
+    return common
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    from . import __version__
+
+    common = _common_options()
+    parser = _Parser(
         prog="smsrs-plan",
         description="Inverse kinematics and reconfiguration planning for space modular "
-                    "self-reconfigurable satellites.")
-    sub = parser.add_subparsers(dest="command", required=True)
-    ik = sub.add_parser("ik", help="solve the inverse kinematics of a case",
+                    "self-reconfigurable satellites.",
+        epilog=_exit_code_text(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"smsrs-plan {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub_options = {"parents": [common], "epilog": _exit_code_text(),
+                   "formatter_class": argparse.RawDescriptionHelpFormatter}
+    ik = sub.add_parser("ik", help="solve the inverse kinematics of a case", **sub_options,
                         description="Solve the inverse kinematics of a case (bundled name such as "
                                     "case1, or a path to a case file).")
     ik.add_argument("case", help="bundled case name (case1, case2, case3, contact) or a case file")
@@ -155,6 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
     ik.set_defaults(run=_ik)
 
     pl = sub.add_parser("plan", help="plan the motion from a configuration to the one a task asks for",
+                        **sub_options,
                         description="Plan a collision-free, jerk-limited joint trajectory from a start "
                                     "configuration to the configuration a task asks for, and write "
                                     "trajectory.csv, plan.json, configuration.png and trajectory.png.")
@@ -174,6 +226,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.set_defaults(run=_plan)
 
     bench = sub.add_parser("bench", help="compare the IK algorithms over many seeded runs",
+                           **sub_options,
                            description="The paper's comparison: every algorithm on every case, "
                                        "--runs seeded runs each; writes runs.csv, tables.md, "
                                        "history_<case>.npz and plots into --out.")
@@ -199,28 +252,59 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _configure_logging(args: argparse.Namespace) -> None:
+    level = logging.ERROR if args.quiet else logging.DEBUG if args.verbose else logging.INFO
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("smsrs-plan: %(message)s"))
+    log.handlers[:] = [handler]
+    log.setLevel(level)
+    log.propagate = False
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    _configure_logging(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             code = args.run(args)
         except InputError as err:
-            _flush_warnings(caught)
-            print(f"smsrs-plan: error: {err}", file=sys.stderr)
-            return 2
+            _flush_warnings(caught, args)
+            print(f"smsrs-plan: error: {_one_line(err)}", file=sys.stderr)
+            return EXIT_INPUT
+        except OutputError as err:
+            _flush_warnings(caught, args)
+            print(f"smsrs-plan: cannot write output: {_one_line(err)}", file=sys.stderr)
+            return EXIT_OUTPUT
         except KeyboardInterrupt:
             print("smsrs-plan: interrupted", file=sys.stderr)
-            return 130
-    _flush_warnings(caught)
+            return EXIT_INTERRUPTED
+        except Exception as err:  # a bug, not the user's input: say so in one line
+            _flush_warnings(caught, args)
+            if args.verbose:
+                traceback.print_exc()
+            hint = "" if args.verbose else " (run with --verbose for the traceback)"
+            print(f"smsrs-plan: internal error: {type(err).__name__}: {_one_line(err)}{hint}",
+                  file=sys.stderr)
+            return EXIT_INTERNAL
+    _flush_warnings(caught, args)
     return code
 
 
-def _flush_warnings(caught: list) -> None:
+def _flush_warnings(caught: list, args: argparse.Namespace) -> None:
+    if args.quiet:
+        return
+    seen = set()
     for w in caught:
-        if issubclass(w.category, UserWarning):
-            print(f"smsrs-plan: warning: {w.message}", file=sys.stderr)
+        text = _one_line(w.message)
+        if issubclass(w.category, UserWarning) and (args.verbose or text not in seen):
+            seen.add(text)
+            print(f"smsrs-plan: warning: {text}", file=sys.stderr)
 
 
 if __name__ == "__main__":

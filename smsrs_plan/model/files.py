@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["InputError", "read_document", "Fields", "write_atomic", "bundled_dir", "bundled_names",
+__all__ = ["InputError", "OutputError", "read_document", "Fields", "write_atomic", "bundled_dir", "bundled_names",
            "resolve_file"]
 
 
@@ -32,6 +32,18 @@ class InputError(ValueError):
         self.problem = problem
         where = f"{self.source}: {field}" if field else self.source
         super().__init__(f"{where}: {problem}")
+
+
+class OutputError(RuntimeError):
+    """An output that cannot be written where it was asked for (the command line exits 4).
+
+    ``str(err)`` is a single line: ``<path>: <why>``.
+    """
+
+    def __init__(self, path: str | os.PathLike, problem: str):
+        self.path = str(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")
 
 
 def read_document(path: str | os.PathLike) -> dict[str, Any]:
