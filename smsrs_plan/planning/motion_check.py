@@ -16,15 +16,19 @@ checked configurations no pair can touch: "certified" is a guarantee, not a samp
 
 from __future__ import annotations
 
+import functools
 import math
 
+import casadi as ca
 import numpy as np
 from scipy.optimize import OptimizeResult
 
 from ..model.chain import Chain
-from ..model.kinematics import pair_index, lipschitz_matrix, pair_clearances_m
+from ..model.compiled import compile_function
+from ..model.kinematics import kinematics, pair_index, lipschitz_matrix, pair_clearances_m
 
-__all__ = ["MotionCheck", "check_segment", "check_path"]
+__all__ = ["MotionCheck", "check_segment", "check_path", "BatchClearance", "batch_clearance",
+           "check_timed"]
 
 
 class MotionCheck(OptimizeResult):
@@ -129,3 +133,122 @@ def _result(certified, collision, min_c, lower, worst, s_min, n_checks, message)
     return MotionCheck(certified=bool(certified), collision=bool(collision), min_clearance_m=float(min_c),
                        clearance_lower_bound_m=float(lower), worst_pair=list(worst),
                        s_at_min=float(s_min), n_checks=int(n_checks), message=message)
+
+
+class BatchClearance:
+    """Clearances (m) of the moving pairs (``kinematics(chain).moving``) of many configurations in
+    one call: the model's ``clearance_moving`` compiled to C (the CasADi VM without a compiler),
+    mapped over power-of-two batches. Neighbours keep a constant distance and are left out.
+    ``lipschitz_m``: the rows of :func:`lipschitz_matrix` of those pairs (m/rad); ``evaluations``
+    counts configurations."""
+
+    def __init__(self, chain: Chain):
+        kin = kinematics(chain)
+        fun = ca.Function("clearance_moving", [kin.q], [kin.clearance_moving])
+        self.single = compile_function(fun) or fun
+        self._maps: dict[int, ca.Function] = {}
+        self.moving = kin.moving
+        self.lipschitz_m = kin.lipschitz[kin.moving]
+        self.n = chain.n_joints
+        self.evaluations = 0
+
+    def __call__(self, Q_rad: np.ndarray) -> np.ndarray:
+        """(N, n_joints) joint angles (rad) → (N, moving pairs) clearances (m)."""
+        Q = np.atleast_2d(np.asarray(Q_rad, float))
+        N = Q.shape[0]
+        self.evaluations += N
+        if N == 1:
+            return np.array(self.single(Q[0])).reshape(1, -1)
+        size = 1 << (N - 1).bit_length()
+        fn = self._maps.get(size)
+        if fn is None:
+            fn = self._maps[size] = self.single.map(size)
+        X = np.empty((self.n, size))
+        X[:, :N] = Q.T
+        X[:, N:] = Q[-1:].T
+        return np.array(fn(X))[:, :N].T
+
+
+@functools.lru_cache(maxsize=8)
+def batch_clearance(chain: Chain) -> BatchClearance:
+    """The :class:`BatchClearance` of ``chain`` (one per chain and process)."""
+    return BatchClearance(chain)
+
+
+def check_timed(chain: Chain, state_at, duration_s: float, *, dt_s: float = 0.1,
+                clearance_tol_m: float = 1e-9, max_checks: int = 200_000) -> MotionCheck:
+    """Certify a timed motion ``q(t)``, ``t ∈ [0, duration_s]``, whatever its path (curved or not).
+
+    ``state_at(t_s)`` maps an array of times (s) to ``(Q_rad, V_rad_s)``, each (len(t), n_joints):
+    the motion's positions and velocities, and the motion must keep ``|q̈_k| ≤``
+    ``chain.acceleration_max_rad_s2[k]`` (a ruckig trajectory does). Between two checked times
+    ``t_a < t_b`` joint k's speed cannot exceed ``V_k = (|q̇_k(t_a)| + |q̇_k(t_b)| + a_k·Δt) / 2``,
+    so a pair's clearance cannot fall below ``(c(t_a) + c(t_b) − (L @ V)·Δt) / 2`` (``L``: the
+    Lipschitz matrix, m/rad). Starting from a grid of step ``dt_s``, intervals whose bound is not
+    above ``clearance_tol_m`` are halved (all new midpoints of a level in one batched call) until
+    every bound is positive (certified), a checked time collides (``collision``), an interval
+    shrinks below 1 µs or ``max_checks`` configurations were evaluated (not certified).
+    ``s_at_min`` is the time (s) of the smallest clearance found; pairs whose distance no joint
+    changes count with their constant clearance.
+    """
+    clear = batch_clearance(chain)
+    names = chain.module_names
+    pi, pj, _ = pair_index(chain)
+    amax = chain.acceleration_max_rad_s2
+    T = float(duration_s)
+    n_steps = max(1, int(math.ceil(T / dt_s - 1e-9)))
+    t = np.linspace(0.0, T, n_steps + 1)
+    Q, V = state_at(t)
+    C = clear(Q)
+    n_checks = t.size
+    lower = math.inf
+    ta, tb = t[:-1], t[1:]
+    ca_, cb_, va, vb = C[:-1], C[1:], np.abs(V[:-1]), np.abs(V[1:])
+    seen_t, seen_c = [t], [C]
+    collided = C.min() <= 0
+    while not collided:
+        width = tb - ta
+        speed = (va + vb + amax * width[:, None]) / 2
+        bound = ((ca_ + cb_ - (speed @ clear.lipschitz_m.T) * width[:, None]) / 2).min(axis=1)
+        done = bound > clearance_tol_m
+        if done.any():
+            lower = min(lower, float(bound[done].min()))
+        if done.all():
+            break
+        keep = ~done
+        if width[keep].min() < 1e-6 or n_checks >= max_checks:
+            lower = -math.inf
+            break
+        ta, tb, ca_, cb_, va, vb = ta[keep], tb[keep], ca_[keep], cb_[keep], va[keep], vb[keep]
+        tm = (ta + tb) / 2
+        Qm, Vm = state_at(tm)
+        cm = clear(Qm)
+        n_checks += tm.size
+        seen_t.append(tm)
+        seen_c.append(cm)
+        if cm.min() <= 0:
+            collided = True
+            break
+        vm = np.abs(Vm)
+        ta, tb = np.r_[ta, tm], np.r_[tm, tb]
+        ca_, cb_ = np.vstack([ca_, cm]), np.vstack([cm, cb_])
+        va, vb = np.vstack([va, vm]), np.vstack([vm, vb])
+    t_all, c_all = np.concatenate(seen_t), np.vstack(seen_c)
+    k, p = np.unravel_index(int(np.argmin(c_all)), c_all.shape)
+    pair = clear.moving[p]
+    worst = (names[pi[pair]], names[pj[pair]])
+    min_c, t_min = float(c_all[k, p]), float(t_all[k])
+    fixed = np.setdiff1d(np.arange(pi.size), clear.moving)
+    if fixed.size:  # pairs no joint moves: their clearance is the same all along
+        c_fixed = pair_clearances_m(chain, Q[0])[fixed]
+        f = int(np.argmin(c_fixed))
+        lower = min(lower, float(c_fixed[f]))
+        if c_fixed[f] < min_c:
+            min_c, t_min, worst = float(c_fixed[f]), 0.0, (names[pi[fixed[f]]], names[pj[fixed[f]]])
+    if collided:
+        return _result(False, True, min_c, min(lower, min_c), worst, t_min, n_checks,
+                       f"collision: {worst[0]} and {worst[1]} overlap at t = {t_min:.3f} s")
+    certified = lower > 0
+    msg = (f"certified collision-free along the timed motion: clearance >= {lower * 1e3:.3f} mm"
+           if certified else "not certified: the clearance bound of the timed motion reaches zero")
+    return _result(certified, False, min_c, lower, worst, t_min, n_checks, msg)

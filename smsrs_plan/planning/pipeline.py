@@ -28,13 +28,18 @@ from ..model.chain import Chain, load_chain
 from ..model.files import Fields, InputError, read_document, resolve_file
 from ..model.fitness import Fitness, build_fitness
 from ..model.kinematics import kinematics, module_pairs, pair_clearances_m
+from .detour import find_detour
 from .motion_check import MotionCheck, check_segment
+from .nonstop import plan_nonstop_trajectory
 from .pathopt import find_path
 from .trajectory import plan_trajectory
 
-__all__ = ["PlanningError", "PlanResult", "Endpoint", "resolve_endpoint", "plan", "describe_plan", "IK_SELECT"]
+__all__ = ["PlanningError", "PlanResult", "Endpoint", "resolve_endpoint", "plan", "describe_plan", "IK_SELECT",
+           "PATH_METHODS", "TRAJECTORY_MODES"]
 
 IK_SELECT = ("nearest", "best")
+PATH_METHODS = ("detour", "pathopt")  # OMPL RRTConnect (planning/detour.py) or CasADi (pathopt.py)
+TRAJECTORY_MODES = ("nonstop", "rest-to-rest")
 
 
 class PlanningError(RuntimeError):
@@ -54,9 +59,13 @@ class PlanResult(OptimizeResult):
       ``ik_best``: the first stage's; ``nearest``: the NearestResult (None with ``best``);
       ``start_ik``: the start case's IKResult (None for a start state); ``ik_select``
     - ``direct``: the straight segment from start to goal is certified collision-free;
-      ``direct_check``: its MotionCheck; ``path``: the PathResult when it was not
-    - ``waypoints_rad`` (K, n_joints); ``trajectory``: TrajectoryResult (samples, duration)
-    - ``check``: MotionCheck of the whole motion; ``sample_clearance_m``: smallest pair
+      ``direct_check``: its MotionCheck; ``path``: the DetourResult or PathResult when it was not
+      (``path_method`` says which)
+    - ``waypoints_rad`` (K, n_joints); ``trajectory``: TrajectoryResult (samples, duration;
+      ``trajectory.mode``: ``nonstop`` or ``rest-to-rest``)
+    - ``check``: MotionCheck of the whole motion as executed (the timed motion for a non-stop
+      trajectory, else the piecewise straight path); ``path_check``: that of the piecewise
+      straight path through the waypoints; ``sample_clearance_m``: smallest pair
       clearance at each trajectory sample (m); ``sample_clearance_varying_m``: the same over
       the pairs whose distance the joints can change (neighbours keep theirs)
     - ``joint_motion_rad`` = q_goal − q_start; ``chain``; ``seed``; ``method``; ``iterations``;
@@ -142,7 +151,9 @@ def _solve(fitness: Fitness, **ik_options) -> IKResult:
 def plan(start: str | os.PathLike, goal: str | os.PathLike, *,
          chain: Chain | str | os.PathLike | None = None, ik_select: str = "nearest", seed: int = 0,
          method: str = "fast", iterations: int = 1000, dt_s: float = 0.1,
-         fitness_tol: float = 1e-9, knot_counts: tuple[int, ...] | None = None) -> PlanResult:
+         fitness_tol: float = 1e-9, knot_counts: tuple[int, ...] | None = None,
+         path_method: str = "detour", trajectory: str = "nonstop",
+         detour_time_s: float | None = None) -> PlanResult:
     """Plan the motion from ``start`` to ``goal`` (bundled names or files: states or cases).
 
     ``ik_select``: ``nearest`` (default) picks among equally accurate IK solutions of a goal case
@@ -150,9 +161,20 @@ def plan(start: str | os.PathLike, goal: str | os.PathLike, *,
     IK's own. ``seed``, ``method``, ``iterations``: of :func:`~smsrs_plan.ik.solve.solve_ik` and the
     path optimisation. ``dt_s``: trajectory sample period (s). ``knot_counts``: of
     :func:`~smsrs_plan.pathopt.find_path` (default its own).
+
+    ``path_method`` when the straight segment collides: ``detour`` (default; OMPL RRTConnect with
+    the certified motion check, :func:`~smsrs_plan.planning.detour.find_detour`, planning time
+    limit ``detour_time_s``) or ``pathopt`` (CasADi knot optimisation). ``trajectory``:
+    ``nonstop`` (default; passes waypoints without stopping when that timed motion is certified,
+    :mod:`~smsrs_plan.planning.nonstop`) or ``rest-to-rest`` (stops at every waypoint; the executed
+    path is exactly the piecewise straight one).
     """
     if ik_select not in IK_SELECT:
         raise ValueError(f"ik_select must be one of {IK_SELECT}, not {ik_select!r}")
+    if path_method not in PATH_METHODS:
+        raise ValueError(f"path_method must be one of {PATH_METHODS}, not {path_method!r}")
+    if trajectory not in TRAJECTORY_MODES:
+        raise ValueError(f"trajectory must be one of {TRAJECTORY_MODES}, not {trajectory!r}")
     t0 = time.perf_counter()
     s_kind, s_path, s_doc = resolve_endpoint(start, role="start")
     g_kind, g_path, g_doc = resolve_endpoint(goal, role="goal")
@@ -194,7 +216,10 @@ def plan(start: str | os.PathLike, goal: str | os.PathLike, *,
         waypoints = np.vstack([q_start, q_goal])
         check: MotionCheck = direct_check
     else:
-        path = find_path(chain, q_start, q_goal, seed=seed, knot_counts=knot_counts)
+        if path_method == "detour":
+            path = find_detour(chain, q_start, q_goal, seed=seed, time_limit_s=detour_time_s)
+        else:
+            path = find_path(chain, q_start, q_goal, seed=seed, knot_counts=knot_counts)
         if not path.success:
             raise PlanningError(f"the straight motion is not collision-free ({direct_check.message}) "
                                 f"and {path.message}")
@@ -202,7 +227,14 @@ def plan(start: str | os.PathLike, goal: str | os.PathLike, *,
     t_path = time.perf_counter() - t1
 
     t2 = time.perf_counter()
-    traj = plan_trajectory(waypoints, chain, dt_s=dt_s)
+    path_check = check
+    if trajectory == "nonstop":
+        traj = plan_nonstop_trajectory(waypoints, chain, dt_s=dt_s)
+        if traj.mode == "nonstop":
+            check = traj.timed_check
+    else:
+        traj = plan_trajectory(waypoints, chain, dt_s=dt_s)
+        traj.update(mode="rest-to-rest", rest_to_rest_duration_s=traj.duration_s)
     C = pair_clearances_m(chain, traj.q_rad)
     varying = kinematics(chain).moving
     sample_clearance = C.min(axis=1)
@@ -212,7 +244,8 @@ def plan(start: str | os.PathLike, goal: str | os.PathLike, *,
         start=start_ep, goal=goal_ep, q_start_rad=q_start, q_goal_rad=q_goal, ik=ik,
         ik_best=ik_best, nearest=near, start_ik=start_ik, ik_select=ik_select,
         direct=bool(direct_check.certified), direct_check=direct_check, path=path,
-        waypoints_rad=waypoints, trajectory=traj, check=check, sample_clearance_m=sample_clearance,
+        waypoints_rad=waypoints, trajectory=traj, check=check, path_check=path_check,
+        path_method=path_method, sample_clearance_m=sample_clearance,
         sample_clearance_varying_m=sample_clearance_varying,
         joint_motion_rad=q_goal - q_start, chain=chain, seed=seed, method=method,
         iterations=iterations, fitness_tol=fitness_tol,
@@ -255,7 +288,12 @@ def describe_plan(res: PlanResult) -> str:
         lines.append(f"  side {side}: " + " ".join(f"{signed[i]:+.1f}" for i in cols))
     tr = res.trajectory
     segs = len(res.waypoints_rad) - 1
-    how = "straight segment" if res.direct else f"{segs} straight segments (path optimisation)"
+    finder = "OMPL detour" if res.path_method == "detour" else "path optimisation"
+    how = "straight segment" if res.direct else f"{segs} segments ({finder})"
+    mode = tr.get("mode", "rest-to-rest")
+    if not res.direct:
+        how += (f", passing the waypoints without stopping (rest-to-rest: "
+                f"{tr.rest_to_rest_duration_s:.2f} s)" if mode == "nonstop" else ", stopping at each waypoint")
     lines.append(f"trajectory: {tr.duration_s:.2f} s, {how}, {tr.t_s.size} samples every {tr.dt_s:g} s")
     c = res.check
     lines.append(f"clearance over the motion: min {c.min_clearance_m * 1e3:.3f} mm "

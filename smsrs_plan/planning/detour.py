@@ -1,0 +1,184 @@
+"""Fast detours: OMPL's RRTConnect in joint space with a certified, compiled, batched motion check.
+
+When the straight joint-space segment from start to goal collides, :func:`find_detour` asks OMPL
+(the ``ompl`` package) for a path: a ``RealVectorStateSpace`` over the joint box
+(``chain.q_min_rad`` .. ``chain.q_max_rad``), ``RRTConnect`` as the planner (or another OMPL
+geometric planner by name), OMPL's ``PathSimplifier`` to shorten the answer. OMPL sees the satellite
+through two Python callbacks, both backed by the one clearance model of
+:mod:`smsrs_plan.model.kinematics` compiled to C (:mod:`smsrs_plan.model.compiled`):
+
+- a configuration is valid when every moving module pair keeps more than ``clearance_m``
+  (the clearance ``‖p_i − p_j‖ − r_i − r_j``, metres, module centres in Σ_b);
+- a motion (a straight joint-space segment) is valid only when it is *certified*: with
+  ``β = L @ |Δq|`` (the Lipschitz matrix of :mod:`smsrs_plan.planning.motion_check`, metres), the
+  clearance between two checked points ``s_a < s_b`` of the segment cannot fall below
+  ``(c(s_a) + c(s_b) − β·(s_b − s_a)) / 2``. :func:`certify_segment` bisects, evaluating all new
+  midpoints of one level in one batched call, until every interval's bound exceeds
+  ``clearance_m`` (valid) or a point or a too-short interval fails (not valid).
+
+So every edge OMPL keeps is collision-free by construction, and the returned path is checked
+once more by :func:`~smsrs_plan.planning.motion_check.check_path`. OMPL's messages are silenced,
+and its random numbers are seeded from ``seed`` (``ompl.util.RNG.setSeed``).
+
+Angles in radians, lengths in metres, times in seconds.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.optimize import OptimizeResult
+
+from ..model.chain import Chain
+from .motion_check import BatchClearance, batch_clearance, check_path
+
+__all__ = ["DetourResult", "find_detour", "certify_segment", "PLANNERS",
+           "DETOUR_TIME_S"]
+
+PLANNERS = ("RRTConnect", "BKPIECE1", "KPIECE1", "RRT", "PRM", "LBKPIECE1")
+DETOUR_TIME_S = 5.0  # default planning time limit (s); a path that exists is found in far less
+_MAX_DEPTH = 14      # bisection levels of certify_segment (intervals down to 1/16384 of a segment)
+
+
+class DetourResult(OptimizeResult):
+    """``success``; ``waypoints_rad`` (K, n_joints) from start to goal, certified straight segments
+    between them (None without success); ``check`` (MotionCheck of the whole path); ``planner``;
+    ``raw_waypoints`` (the planner's own vertices before simplification); ``time_s``
+    (``plan``, ``simplify``, ``check``, ``total``); ``n_state_checks``, ``n_motion_checks``,
+    ``n_configurations`` (clearance evaluations, each of all moving pairs); ``message``."""
+
+
+def certify_segment(clearance: BatchClearance, q0_rad: np.ndarray, q1_rad: np.ndarray, *,
+                    clearance_m: float = 1e-3, c0: np.ndarray | None = None,
+                    c1: np.ndarray | None = None) -> bool:
+    """True when the straight segment q0 → q1 keeps every moving pair above ``clearance_m`` (m).
+
+    Certified, not sampled: see the module docstring. ``c0``, ``c1``: the end clearances when
+    already known. False also when 2^14 intervals would not settle it (a grazing contact).
+    """
+    q0 = np.asarray(q0_rad, float)
+    dq = np.asarray(q1_rad, float) - q0
+    beta = clearance.lipschitz_m @ np.abs(dq)
+    if c0 is None or c1 is None:
+        ends = clearance(np.vstack([q0, q0 + dq]))
+        c0, c1 = ends[0], ends[1]
+    if min(c0.min(), c1.min()) <= clearance_m:
+        return False
+    # open intervals: (s_a, width, c_a, c_b)
+    s = np.zeros(1)
+    width = 1.0
+    ca_, cb_ = c0[None, :], c1[None, :]
+    for _ in range(_MAX_DEPTH + 1):
+        bound = ((ca_ + cb_ - beta * width) / 2).min(axis=1)
+        open_ = bound <= clearance_m
+        if not open_.any():
+            return True
+        s, ca_, cb_ = s[open_], ca_[open_], cb_[open_]
+        width /= 2
+        cm = clearance(q0 + (s + width)[:, None] * dq)
+        if cm.min() <= clearance_m:
+            return False
+        s = np.r_[s, s + width]
+        ca_, cb_ = np.vstack([ca_, cm]), np.vstack([cm, cb_])
+    return False
+
+
+def _ompl():
+    """Import OMPL quietly: no log lines on stdout (its messages would mix with ours)."""
+    from ompl import base as ob, geometric as og, util as ou
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)
+    return ob, og, ou
+
+
+def find_detour(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *,
+                clearance_m: float = 1e-3, planner: str = "RRTConnect", time_limit_s: float | None = None,
+                simplify: bool = True, smooth: int = 0, seed: int = 0) -> DetourResult:
+    """A certified collision-free piecewise straight path from ``q_start_rad`` to ``q_goal_rad`` (rad).
+
+    ``planner``: one of :data:`PLANNERS` (OMPL geometric planners); ``time_limit_s``: OMPL's
+    planning time (default :data:`DETOUR_TIME_S`); ``simplify``: OMPL's ``PathSimplifier``
+    (``simplifyMax``: vertex reduction and shortcuts; its edges go through the same certified
+    motion check). ``clearance_m``: the margin every edge keeps (m). Both ends must be valid.
+    """
+    if planner not in PLANNERS:
+        raise ValueError(f"planner must be one of {PLANNERS}, not {planner!r}")
+    t0 = time.perf_counter()
+    ob, og, ou = _ompl()
+    ou.RNG.setSeed(int(seed) + 1)  # OMPL ignores 0
+    clearance = batch_clearance(chain)
+    evals0 = clearance.evaluations
+    n = chain.n_joints
+    q0, q1 = np.asarray(q_start_rad, float), np.asarray(q_goal_rad, float)
+
+    space = ob.RealVectorStateSpace(n)
+    bounds = ob.RealVectorBounds(n)
+    for k in range(n):
+        bounds.setLow(k, float(chain.q_min_rad[k]))
+        bounds.setHigh(k, float(chain.q_max_rad[k]))
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+    counts = {"state": 0, "motion": 0}
+
+    def vector(state) -> np.ndarray:
+        return np.fromiter((state[k] for k in range(n)), float, n)
+
+    def valid(state) -> bool:
+        counts["state"] += 1
+        return bool(clearance(vector(state)).min() > clearance_m)  # a Python bool (OMPL needs one)
+
+    class CertifiedMotion(ob.MotionValidator):
+        def checkMotion(self, a, b) -> bool:
+            counts["motion"] += 1
+            return bool(certify_segment(clearance, vector(a), vector(b), clearance_m=clearance_m))
+
+    si.setStateValidityChecker(valid)
+    motion = CertifiedMotion(si)
+    si.setMotionValidator(motion)
+    si.setup()
+    ss = og.SimpleSetup(si)
+    start, goal = space.allocState(), space.allocState()
+    for k in range(n):
+        start[k], goal[k] = float(q0[k]), float(q1[k])
+    ss.setStartAndGoalStates(start, goal)
+    ss.setPlanner(getattr(og, planner)(si))
+    limit = DETOUR_TIME_S if time_limit_s is None else float(time_limit_s)
+    status = ss.solve(limit)
+    t_plan = time.perf_counter() - t0
+    solved = bool(ss.haveExactSolutionPath())
+
+    def states(path) -> np.ndarray:
+        return np.array([vector(path.getState(i)) for i in range(path.getStateCount())])
+
+    raw = W = None
+    t_simplify = 0.0
+    if solved:
+        path = ss.getSolutionPath()
+        raw = states(path)
+        if simplify:
+            t1 = time.perf_counter()
+            simplifier = og.PathSimplifier(si)
+            simplifier.simplifyMax(path)
+            if smooth:
+                simplifier.smoothBSpline(path, int(smooth))
+            t_simplify = time.perf_counter() - t1
+        W = states(path)
+        W[0], W[-1] = q0, q1  # the planner copies them; keep them bit-exact
+    t2 = time.perf_counter()
+    check = check_path(chain, W) if solved else None
+    t_check = time.perf_counter() - t2
+    success = solved and check.certified
+    timing = {"plan": t_plan, "simplify": t_simplify, "check": t_check,
+              "total": time.perf_counter() - t0}
+    common = dict(planner=planner, raw_waypoints=raw, time_s=timing, n_state_checks=counts["state"],
+                  n_motion_checks=counts["motion"],
+                  n_configurations=clearance.evaluations - evals0)
+    # drop OMPL's objects in a fixed order (the Python motion validator last)
+    del ss, si, motion
+    if success:
+        return DetourResult(success=True, waypoints_rad=W, check=check, **common,
+                            message=f"collision-free detour through {len(W) - 2} waypoint(s) found "
+                                    f"by OMPL {planner} in {timing['total']:.3f} s")
+    why = (f"OMPL {planner} found no collision-free path in {limit:g} s ({status})" if not solved
+           else f"the path OMPL {planner} found is not certified ({check.message})")
+    return DetourResult(success=False, waypoints_rad=None, check=check, **common, message=why)

@@ -1,0 +1,168 @@
+"""Trajectories that do not stop at waypoints: ruckig segments with chosen waypoint velocities.
+
+Through waypoints ``W_0 .. W_K`` (joint angles, rad) the satellite starts and ends at rest and
+passes each interior waypoint with a velocity chosen per joint from the rest-to-rest motion of
+:mod:`smsrs_plan.planning.trajectory`: with ``v̄_k = (W_{k+1} − W_k) / T_k`` the mean velocity of
+rest-to-rest segment k (T_k its time-optimal duration), joint j passes waypoint k at
+``scale · sign · min(|v̄_{k−1,j}|, |v̄_{k,j}|)`` when it moves the same way on both sides and at
+rest when it turns back (clipped to the joint's velocity limit). Each segment is then one ruckig
+state-to-state calculation (rest or that velocity, zero acceleration at the waypoints, time
+synchronisation), so velocity, acceleration and jerk stay within the chain's limits.
+
+The joints no longer keep one time profile per segment, so the motion leaves the straight
+segments between waypoints. That is why a candidate counts only when the *timed* motion itself is
+certified collision-free by :func:`~smsrs_plan.planning.motion_check.check_timed` and stays inside
+the joint limits (ruckig's position extrema of every segment). The scales of :data:`SCALES` are
+tried and the shortest certified candidate wins; if none is certified, the rest-to-rest trajectory
+(the certified polyline itself) is returned. The open-source ruckig has no intermediate waypoints
+(that is Ruckig Pro or its cloud API), hence the chosen velocities.
+
+Angles in radians, times in seconds; per-joint limits in rad/s, rad/s², rad/s³.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
+
+from ..model.chain import Chain
+from .motion_check import MotionCheck, check_timed
+from .trajectory import TrajectoryResult, plan_trajectory
+
+__all__ = ["SCALES", "waypoint_velocities", "nonstop_segments", "plan_nonstop_trajectory"]
+
+SCALES = (2.0, 1.5, 1.0, 0.5, 0.25)  # waypoint-velocity scales tried; the shortest certified wins
+
+
+def waypoint_velocities(waypoints_rad: np.ndarray, segment_durations_s: np.ndarray,
+                        velocity_max_rad_s: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """(K+1, n) velocities (rad/s) at the waypoints: rest at both ends, see the module docstring."""
+    W = np.atleast_2d(np.asarray(waypoints_rad, float))
+    V = np.zeros_like(W)
+    if len(W) < 3:
+        return V
+    mean = np.diff(W, axis=0) / np.asarray(segment_durations_s, float)[:, None]
+    before, after = mean[:-1], mean[1:]
+    same_way = np.sign(before) * np.sign(after) > 0
+    speed = np.minimum(np.minimum(np.abs(before), np.abs(after)) * scale, velocity_max_rad_s)
+    V[1:-1] = np.where(same_way, np.sign(after) * speed, 0.0)
+    return V
+
+
+def nonstop_segments(waypoints_rad: np.ndarray, velocities_rad_s: np.ndarray,
+                     chain: Chain) -> list[Trajectory] | None:
+    """One ruckig trajectory per segment from (W_k, V_k, 0) to (W_{k+1}, V_{k+1}, 0), or None
+    when ruckig finds none."""
+    W = np.atleast_2d(np.asarray(waypoints_rad, float))
+    n = W.shape[1]
+    out = []
+    for k in range(len(W) - 1):
+        inp = InputParameter(n)
+        inp.current_position = W[k].tolist()
+        inp.current_velocity = velocities_rad_s[k].tolist()
+        inp.current_acceleration = [0.0] * n
+        inp.target_position = W[k + 1].tolist()
+        inp.target_velocity = velocities_rad_s[k + 1].tolist()
+        inp.target_acceleration = [0.0] * n
+        inp.max_velocity = chain.velocity_max_rad_s.tolist()
+        inp.max_acceleration = chain.acceleration_max_rad_s2.tolist()
+        inp.max_jerk = chain.jerk_max_rad_s3.tolist()
+        inp.synchronization = Synchronization.Time
+        traj = Trajectory(n)
+        try:
+            result = Ruckig(n).calculate(inp, traj)
+        except RuntimeError:
+            return None
+        if result not in (Result.Working, Result.Finished):
+            return None
+        out.append(traj)
+    return out
+
+
+def _state_at(trajs: list[Trajectory], starts: np.ndarray, durations: np.ndarray):
+    """``t_s`` array → (Q, V, A), each (len(t), n), of the segments played one after the other."""
+    def at(t_s: np.ndarray):
+        t_s = np.atleast_1d(np.asarray(t_s, float))
+        n = trajs[0].degrees_of_freedom
+        Q, V, A = (np.empty((t_s.size, n)) for _ in range(3))
+        k_all = np.clip(np.searchsorted(starts, t_s, side="right") - 1, 0, len(trajs) - 1)
+        for i, (ti, k) in enumerate(zip(t_s, k_all)):
+            p, v, a = trajs[k].at_time(min(max(ti - starts[k], 0.0), durations[k]))
+            Q[i], V[i], A[i] = p, v, a
+        return Q, V, A
+    return at
+
+
+def _within_position_limits(trajs: list[Trajectory], chain: Chain, tol_rad: float = 1e-9) -> bool:
+    for tr in trajs:
+        for k, ext in enumerate(tr.position_extrema):
+            if ext.min < chain.q_min_rad[k] - tol_rad or ext.max > chain.q_max_rad[k] + tol_rad:
+                return False
+    return True
+
+
+def plan_nonstop_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: float = 0.1,
+                            scales: tuple[float, ...] = SCALES) -> TrajectoryResult:
+    """The shortest certified non-stop trajectory through ``waypoints_rad`` (see module docstring).
+
+    Returns a :class:`~smsrs_plan.planning.trajectory.TrajectoryResult` with, besides its usual
+    fields, ``mode`` (``nonstop``, or ``rest-to-rest`` when no candidate was certified or there
+    are no interior waypoints), ``waypoint_velocities_rad_s`` (K+1, n), ``scale``,
+    ``rest_to_rest_duration_s`` (the rest-to-rest trajectory through the same waypoints),
+    ``timed_check`` (the :class:`~smsrs_plan.planning.motion_check.MotionCheck` of the timed
+    motion; for rest-to-rest the motion is the polyline, certified by the caller) and
+    ``candidates`` (per scale: duration, certified, why not).
+    """
+    rest = plan_trajectory(waypoints_rad, chain, dt_s=dt_s)
+    W = rest.waypoints_rad
+    base = dict(mode="rest-to-rest", waypoint_velocities_rad_s=np.zeros_like(W), scale=0.0,
+                rest_to_rest_duration_s=rest.duration_s, timed_check=None, candidates=[])
+    if len(W) < 3:
+        rest.update(base)
+        return rest
+    durations_rest = np.asarray(rest.segment_durations_s)
+    best = None
+    candidates = []
+    for scale in scales:
+        V = waypoint_velocities(W, durations_rest, chain.velocity_max_rad_s, scale)
+        trajs = nonstop_segments(W, V, chain)
+        if trajs is None:
+            candidates.append({"scale": scale, "duration_s": None, "certified": False,
+                               "why": "ruckig found no segment"})
+            continue
+        durations = np.array([tr.duration for tr in trajs])
+        total = float(durations.sum())
+        entry = {"scale": scale, "duration_s": total, "certified": False, "why": ""}
+        candidates.append(entry)
+        if best is not None and total >= best[0]:
+            entry["why"] = "not shorter than a certified candidate"
+            continue
+        if not _within_position_limits(trajs, chain):
+            entry["why"] = "leaves the joint limits"
+            continue
+        starts = np.r_[0.0, np.cumsum(durations)[:-1]]
+        at = _state_at(trajs, starts, durations)
+        check: MotionCheck = check_timed(chain, lambda t: at(t)[:2], total, dt_s=dt_s)
+        entry["certified"] = check.certified
+        entry["why"] = check.message
+        if check.certified:
+            best = (total, scale, V, trajs, durations, starts, at, check)
+    if best is None:
+        base["candidates"] = candidates
+        rest.update(base)
+        return rest
+    total, scale, V, trajs, durations, starts, at, check = best
+    n_steps = int(np.floor(total / dt_s + 1e-9))
+    t = np.arange(n_steps + 1) * dt_s
+    if total - t[-1] > 1e-9 * max(1.0, total):
+        t = np.r_[t, total]
+    Q, Vs, A = at(t)
+    Q[0], Vs[0], A[0] = W[0], 0.0, 0.0
+    Q[-1], Vs[-1], A[-1] = W[-1], 0.0, 0.0
+    return TrajectoryResult(
+        t_s=t, q_rad=Q, qd_rad_s=Vs, qdd_rad_s2=A, duration_s=total,
+        segment_durations_s=durations.tolist(), segment_start_s=starts.tolist(),
+        waypoints_rad=W, dt_s=float(dt_s),
+        independent_min_durations_s=[list(tr.independent_min_durations) for tr in trajs],
+        mode="nonstop", waypoint_velocities_rad_s=V, scale=float(scale),
+        rest_to_rest_duration_s=rest.duration_s, timed_check=check, candidates=candidates)
