@@ -89,7 +89,8 @@ def _plan(args: argparse.Namespace) -> int:
         raise InputError(out, None, "--out exists and is not a folder")
     try:
         res = plan(args.from_, args.to, chain=args.chain, ik_select=args.ik_select, seed=args.seed,
-                   method=args.method, iterations=args.iterations, dt_s=args.dt)
+                   method=args.method, iterations=args.iterations, dt_s=args.dt,
+                   path_method=args.path, trajectory=args.trajectory)
     except PlanningError as err:
         print(f"smsrs-plan: no plan: {err}", file=sys.stderr)
         return EXIT_NO_PLAN
@@ -221,6 +222,12 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--ik-select", choices=("nearest", "best"), default="nearest",
                     help="nearest (default): among equally accurate IK solutions the one nearest "
                          "the start; best: the IK's own solution")
+    pl.add_argument("--path", choices=("detour", "pathopt"), default="detour",
+                    help="when the straight motion collides: detour (default; OMPL RRTConnect with "
+                         "the certified motion check) or pathopt (CasADi path optimisation, slower)")
+    pl.add_argument("--trajectory", choices=("nonstop", "rest-to-rest"), default="nonstop",
+                    help="nonstop (default): pass waypoints without stopping when that timed motion "
+                         "is certified collision-free; rest-to-rest: stop at every waypoint")
     _add_ik_options(pl, chain_default="the one the files name")
     pl.add_argument("--json", action="store_true", help="print plan.json's content on stdout too")
     pl.set_defaults(run=_plan)

@@ -16,8 +16,11 @@ through two Python callbacks, both backed by the one clearance model of
   midpoints of one level in one batched call, until every interval's bound exceeds
   ``clearance_m`` (valid) or a point or a too-short interval fails (not valid).
 
-So every edge OMPL keeps is collision-free by construction, and the returned path is checked
-once more by :func:`~smsrs_plan.planning.motion_check.check_path`. OMPL's messages are silenced,
+So every edge OMPL keeps is collision-free by construction. After OMPL's simplifier,
+:func:`straighten_joints` takes out the motion of joints the detour does not need: a random
+sampling planner moves every joint out and back, while the time a jerk-limited trajectory takes is
+set by the joint that travels farthest. The returned path is checked once more by
+:func:`~smsrs_plan.planning.motion_check.check_path`. OMPL's messages are silenced,
 and its random numbers are seeded from ``seed`` (``ompl.util.RNG.setSeed``).
 
 Angles in radians, lengths in metres, times in seconds.
@@ -33,7 +36,7 @@ from scipy.optimize import OptimizeResult
 from ..model.chain import Chain
 from .motion_check import BatchClearance, batch_clearance, check_path
 
-__all__ = ["DetourResult", "find_detour", "certify_segment", "PLANNERS",
+__all__ = ["DetourResult", "find_detour", "certify_segment", "straighten_joints", "PLANNERS",
            "DETOUR_TIME_S"]
 
 PLANNERS = ("RRTConnect", "BKPIECE1", "KPIECE1", "RRT", "PRM", "LBKPIECE1")
@@ -84,6 +87,43 @@ def certify_segment(clearance: BatchClearance, q0_rad: np.ndarray, q1_rad: np.nd
     return False
 
 
+def straighten_joints(clearance: BatchClearance, waypoints_rad: np.ndarray, *,
+                      clearance_m: float = 1e-3, fractions: tuple[float, ...] = (1.0, 0.5, 0.25),
+                      max_rounds: int = 200) -> np.ndarray:
+    """Move single joints of the interior waypoints towards the straight start → goal line.
+
+    Joint j's straight value at waypoint k is ``q_start_j + σ_k (q_goal_j − q_start_j)``, ``σ_k``
+    the fraction of the path length up to k. Greedy: joints in order of their excess travel
+    (``Σ_k |ΔW_kj| − |q_goal_j − q_start_j|``, rad), the whole way first, then half, a quarter;
+    a change is kept when every segment it touches stays certified (:func:`certify_segment`
+    with ``clearance_m``), and the search starts again. Start and goal do not move.
+    """
+    W = np.array(waypoints_rad, float)
+    if len(W) < 3:
+        return W
+    for _ in range(max_rounds):
+        seg = np.linalg.norm(np.diff(W, axis=0), axis=1)
+        frac = np.r_[0.0, np.cumsum(seg)] / max(seg.sum(), 1e-300)
+        straight = W[0] + frac[:, None] * (W[-1] - W[0])
+        excess = np.abs(np.diff(W, axis=0)).sum(axis=0) - np.abs(W[-1] - W[0])
+        changed = False
+        for f in fractions:
+            for j in np.argsort(-excess, kind="stable"):
+                if excess[j] < 1e-3:
+                    break
+                trial = W.copy()
+                trial[1:-1, j] += f * (straight[1:-1, j] - W[1:-1, j])
+                if all(certify_segment(clearance, a, b, clearance_m=clearance_m)
+                       for a, b in zip(trial[:-1], trial[1:])):
+                    W, changed = trial, True
+                    break
+            if changed:
+                break
+        if not changed:
+            break
+    return W
+
+
 def _ompl():
     """Import OMPL quietly: no log lines on stdout (its messages would mix with ours)."""
     from ompl import base as ob, geometric as og, util as ou
@@ -93,13 +133,14 @@ def _ompl():
 
 def find_detour(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *,
                 clearance_m: float = 1e-3, planner: str = "RRTConnect", time_limit_s: float | None = None,
-                simplify: bool = True, smooth: int = 0, seed: int = 0) -> DetourResult:
+                simplify: bool = True, seed: int = 0) -> DetourResult:
     """A certified collision-free piecewise straight path from ``q_start_rad`` to ``q_goal_rad`` (rad).
 
     ``planner``: one of :data:`PLANNERS` (OMPL geometric planners); ``time_limit_s``: OMPL's
     planning time (default :data:`DETOUR_TIME_S`); ``simplify``: OMPL's ``PathSimplifier``
     (``simplifyMax``: vertex reduction and shortcuts; its edges go through the same certified
-    motion check). ``clearance_m``: the margin every edge keeps (m). Both ends must be valid.
+    motion check), then :func:`straighten_joints`. ``clearance_m``: the margin every edge keeps
+    (m). Both ends must be valid.
     """
     if planner not in PLANNERS:
         raise ValueError(f"planner must be one of {PLANNERS}, not {planner!r}")
@@ -157,13 +198,12 @@ def find_detour(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *
         raw = states(path)
         if simplify:
             t1 = time.perf_counter()
-            simplifier = og.PathSimplifier(si)
-            simplifier.simplifyMax(path)
-            if smooth:
-                simplifier.smoothBSpline(path, int(smooth))
-            t_simplify = time.perf_counter() - t1
+            og.PathSimplifier(si).simplifyMax(path)
         W = states(path)
         W[0], W[-1] = q0, q1  # the planner copies them; keep them bit-exact
+        if simplify:
+            W = straighten_joints(clearance, W, clearance_m=clearance_m)
+            t_simplify = time.perf_counter() - t1
     t2 = time.perf_counter()
     check = check_path(chain, W) if solved else None
     t_check = time.perf_counter() - t2

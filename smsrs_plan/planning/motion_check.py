@@ -28,7 +28,7 @@ from ..model.compiled import compile_function
 from ..model.kinematics import kinematics, pair_index, lipschitz_matrix, pair_clearances_m
 
 __all__ = ["MotionCheck", "check_segment", "check_path", "BatchClearance", "batch_clearance",
-           "check_timed"]
+           "check_timed", "sampled_collision"]
 
 
 class MotionCheck(OptimizeResult):
@@ -252,3 +252,24 @@ def check_timed(chain: Chain, state_at, duration_s: float, *, dt_s: float = 0.1,
     msg = (f"certified collision-free along the timed motion: clearance >= {lower * 1e3:.3f} mm"
            if certified else "not certified: the clearance bound of the timed motion reaches zero")
     return _result(certified, False, min_c, lower, worst, t_min, n_checks, msg)
+
+
+def sampled_collision(chain: Chain, q0_rad: np.ndarray, q1_rad: np.ndarray, *,
+                      samples: int = 257) -> MotionCheck | None:
+    """A quick look for a real collision on the straight segment q0 → q1: ``samples`` evenly
+    spaced configurations in one batched call. The MotionCheck of the overlap it finds (at the
+    deepest sample), or None when no sample overlaps (which proves nothing: then run
+    :func:`check_segment`)."""
+    clear = batch_clearance(chain)
+    q0 = np.asarray(q0_rad, float)
+    dq = np.asarray(q1_rad, float) - q0
+    s = np.linspace(0.0, 1.0, int(samples))
+    C = clear(q0 + s[:, None] * dq)
+    k, p = np.unravel_index(int(np.argmin(C)), C.shape)
+    if C[k, p] > 0:
+        return None
+    pi, pj, _ = pair_index(chain)
+    pair = clear.moving[p]
+    worst = (chain.module_names[pi[pair]], chain.module_names[pj[pair]])
+    return _result(False, True, float(C[k, p]), float(C[k, p]), worst, float(s[k]), int(samples),
+                   f"collision: {worst[0]} and {worst[1]} overlap on segment 1 at s = {s[k]:.4f}")

@@ -81,8 +81,12 @@ def plan_document(res: PlanResult) -> dict:
         selection = {"mode": "best"}
     path = None
     if res.path is not None:
-        path = {"message": res.path.message, "knots": res.path.knots, "attempts": res.path.attempts,
+        path = {"method": res.get("path_method", "pathopt"), "message": res.path.message,
                 "time_s": res.path.time_s}
+        for key in ("knots", "attempts", "planner", "n_state_checks", "n_motion_checks",
+                    "n_configurations"):
+            if key in res.path:
+                path[key] = res.path[key]
     return {
         "start": _endpoint(res.start, res.q_start_rad, res.start_ik),
         "goal": _endpoint(res.goal, res.q_goal_rad, None),
@@ -98,10 +102,15 @@ def plan_document(res: PlanResult) -> dict:
         "segments": len(res.waypoints_rad) - 1,
         "segment_durations_s": [float(v) for v in tr.segment_durations_s],
         "waypoints_q_deg": [_deg(w) for w in res.waypoints_rad],
+        "trajectory_mode": tr.get("mode", "rest-to-rest"),
+        "waypoint_velocities_deg_s": [_deg(v) for v in tr.get("waypoint_velocities_rad_s",
+                                                               np.zeros_like(res.waypoints_rad))],
+        "rest_to_rest_duration_s": float(tr.get("rest_to_rest_duration_s", tr.duration_s)),
         "direct_segment_collision_free": res.direct,
         "direct_segment_check": res.direct_check.message,
         "path_optimisation": path,
         "collision_free_certified": c.certified,
+        "certified_motion": ("timed" if tr.get("mode") == "nonstop" else "piecewise straight path"),
         "min_clearance_m": c.min_clearance_m,
         "clearance_lower_bound_m": c.clearance_lower_bound_m,
         "closest_pair": c.worst_pair,

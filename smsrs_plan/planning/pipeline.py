@@ -29,7 +29,7 @@ from ..model.files import Fields, InputError, read_document, resolve_file
 from ..model.fitness import Fitness, build_fitness
 from ..model.kinematics import kinematics, module_pairs, pair_clearances_m
 from .detour import find_detour
-from .motion_check import MotionCheck, check_segment
+from .motion_check import MotionCheck, check_segment, sampled_collision
 from .nonstop import plan_nonstop_trajectory
 from .pathopt import find_path
 from .trajectory import plan_trajectory
@@ -210,7 +210,7 @@ def plan(start: str | os.PathLike, goal: str | os.PathLike, *,
     t_ik = time.perf_counter() - t0
 
     t1 = time.perf_counter()
-    direct_check = check_segment(chain, q_start, q_goal)
+    direct_check = sampled_collision(chain, q_start, q_goal) or check_segment(chain, q_start, q_goal)
     path = None
     if direct_check.certified:
         waypoints = np.vstack([q_start, q_goal])

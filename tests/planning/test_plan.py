@@ -100,7 +100,8 @@ def test_crossing_pair_gets_a_certified_multi_segment_plan(assert_within_limits,
 
 def test_no_path_is_an_error_not_a_plan():
     with pytest.raises(PlanningError, match="no collision-free path"):
-        quiet_plan(DATA / "crossing_start.toml", DATA / "crossing_goal.toml", knot_counts=())
+        quiet_plan(DATA / "crossing_start.toml", DATA / "crossing_goal.toml", knot_counts=(),
+                   path_method="pathopt")
 
 
 def test_colliding_start_is_rejected(tmp_path):

@@ -99,7 +99,7 @@ def test_no_path_exits_3_and_writes_nothing(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(pathopt, "KNOT_COUNTS", ())
     out = tmp_path / "nothing"
     code = cli.main(["plan", "--from", str(DATA / "crossing_start.toml"),
-                     "--to", str(DATA / "crossing_goal.toml"), "--out", str(out)])
+                     "--to", str(DATA / "crossing_goal.toml"), "--out", str(out), "--path", "pathopt"])
     assert code == 3
     assert "no collision-free path" in capsys.readouterr().err
     assert not out.exists() and not list(tmp_path.iterdir())

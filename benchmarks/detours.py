@@ -1,0 +1,215 @@
+"""Detours: `plan` on seeded random colliding pairs, and OMPL's own planners side by side.
+
+Generator (seeded): joint vectors drawn uniformly inside the joint limits; a state is kept when
+every module pair keeps at least --min-gap-mm; a pair of such states is kept when the certified
+motion check finds a real collision on the straight segment between them. Each pair then runs,
+interleaved in this order in one process:
+
+- plan: `smsrs_plan.plan(start, goal)` with the defaults (OMPL RRTConnect + the certified motion
+  check, non-stop trajectory), wall time of the whole call;
+- rest: the same waypoints as a rest-to-rest trajectory (the duration the non-stop one is
+  compared with; that is what `plan --trajectory rest-to-rest` executes);
+- ompl-RRTConnect, ompl-BKPIECE1: OMPL as it comes, the project's compiled clearance as the
+  state validity checker (every moving pair above 1 mm), OMPL's discrete motion validator at its
+  default resolution, `simplifySolution`, time limit --ompl-time;
+- pathopt (the first --pathopt pairs only; it takes seconds): today's CasADi path optimisation.
+
+Every answer is re-checked independently: the piecewise straight path with
+`motion_check.check_path` (certified or not), the plan's trajectory samples with
+`pair_clearances_m`.
+
+    .venv/bin/python benchmarks/detours.py [--pairs 50] [--seed 0] [--pathopt 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from machine import describe_machine  # noqa: E402
+
+from smsrs_plan import load_chain, plan  # noqa: E402
+from smsrs_plan.model.kinematics import pair_clearances_m  # noqa: E402
+from smsrs_plan.planning.motion_check import batch_clearance, check_path, check_segment  # noqa: E402
+from smsrs_plan.planning.pathopt import find_path  # noqa: E402
+
+
+def colliding_pairs(chain, n_pairs: int, seed: int, min_gap_m: float):
+    rng = np.random.default_rng([seed, 11])
+    lo, hi = chain.q_min_rad, chain.q_max_rad
+
+    def state():
+        while True:
+            q = lo + (hi - lo) * rng.random(lo.size)
+            if pair_clearances_m(chain, q).min() >= min_gap_m:
+                return q
+
+    pairs = []
+    while len(pairs) < n_pairs:
+        q0, q1 = state(), state()
+        chk = check_segment(chain, q0, q1)
+        if chk.collision:
+            s = np.linspace(0, 1, 1001)[:, None]
+            depth = -pair_clearances_m(chain, q0 + s * (q1 - q0)).min()
+            pairs.append((q0, q1, depth))
+    return pairs
+
+
+def ompl_plain(chain, q0, q1, planner: str, time_limit_s: float, seed: int, clearance_m=1e-3):
+    """OMPL as it comes: a state validity checker only (the project's compiled clearance)."""
+    from ompl import base as ob, geometric as og, util as ou
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)
+    ou.RNG.setSeed(seed + 1)
+    clear = batch_clearance(chain)
+    n = chain.n_joints
+    space = ob.RealVectorStateSpace(n)
+    b = ob.RealVectorBounds(n)
+    for k in range(n):
+        b.setLow(k, float(chain.q_min_rad[k]))
+        b.setHigh(k, float(chain.q_max_rad[k]))
+    space.setBounds(b)
+    count = [0]
+
+    def valid(s) -> bool:
+        count[0] += 1
+        return bool(clear(np.fromiter((s[k] for k in range(n)), float, n)).min() > clearance_m)
+
+    ss = og.SimpleSetup(space)
+    ss.setStateValidityChecker(valid)
+    st, gl = space.allocState(), space.allocState()
+    for k in range(n):
+        st[k], gl[k] = float(q0[k]), float(q1[k])
+    ss.setStartAndGoalStates(st, gl)
+    ss.setPlanner(getattr(og, planner)(ss.getSpaceInformation()))
+    t0 = time.perf_counter()
+    ss.solve(time_limit_s)
+    ok = bool(ss.haveExactSolutionPath())
+    W = None
+    if ok:
+        ss.simplifySolution()
+        p = ss.getSolutionPath()
+        W = np.array([[p.getState(i)[k] for k in range(n)] for i in range(p.getStateCount())])
+    t = time.perf_counter() - t0
+    del ss
+    return ok, W, t, count[0]
+
+
+def pct(values, q):
+    return float(np.percentile(values, q)) if values else float("nan")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pairs", type=int, default=50)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--min-gap-mm", type=float, default=10.0)
+    parser.add_argument("--ompl-time", type=float, default=10.0)
+    parser.add_argument("--pathopt", type=int, default=10, help="pairs also run through pathopt")
+    args = parser.parse_args()
+    warnings.simplefilter("ignore")
+    chain = load_chain("smsrs9")
+    print(f"machine: {describe_machine()}")
+    print(f"started {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime(time.time()))}; the machine is shared "
+          "with other developers' jobs: times are noisy, compare within this run")
+    pairs = colliding_pairs(chain, args.pairs, args.seed, args.min_gap_mm * 1e-3)
+    depth = [d for *_, d in pairs]
+    print(f"{len(pairs)} pairs (seed {args.seed}): straight segment overlaps by {min(depth):.3f} .. "
+          f"{max(depth):.3f} m (median {statistics.median(depth):.3f} m)")
+    rows = {k: [] for k in ("plan", "ompl-RRTConnect", "ompl-BKPIECE1", "pathopt")}
+    plan("current", "current")  # warm-up: compiles the clearance once (cached on disk after)
+    with tempfile.TemporaryDirectory() as tmp:
+        for i, (q0, q1, d) in enumerate(pairs):
+            files = []
+            for tag, q in (("start", q0), ("goal", q1)):
+                f = Path(tmp) / f"pair{i}_{tag}.toml"
+                f.write_text(f'chain = "smsrs9"\nq_deg = {np.degrees(q).tolist()}\n')
+                files.append(f)
+            t0 = time.perf_counter()
+            try:
+                res = plan(files[0], files[1], seed=args.seed)
+                ok = True
+            except Exception as err:  # PlanningError: no plan
+                res, ok = None, False
+                print(f"pair {i}: plan failed: {err}")
+            t = time.perf_counter() - t0
+            row = {"ok": ok, "time_s": t, "path_s": res.timing_s["path"] if ok else t}
+            if ok:
+                again = check_path(chain, res.waypoints_rad)
+                samples = pair_clearances_m(chain, res.trajectory.q_rad).min()
+                row.update(certified=bool(res.check.certified and again.certified and samples > 0),
+                           duration_s=res.trajectory.duration_s,
+                           rest_s=res.trajectory.rest_to_rest_duration_s, mode=res.trajectory.mode,
+                           waypoints=len(res.waypoints_rad), bound_m=res.check.clearance_lower_bound_m,
+                           checks=res.path.n_configurations)
+            rows["plan"].append(row)
+            for name in ("RRTConnect", "BKPIECE1"):
+                okp, W, tp, n_checks = ompl_plain(chain, q0, q1, name, args.ompl_time, args.seed)
+                cert = bool(okp and check_path(chain, W).certified)
+                rows[f"ompl-{name}"].append({"ok": okp, "time_s": tp, "certified": cert,
+                                             "checks": n_checks})
+            if i < args.pathopt:
+                po = find_path(chain, q0, q1, seed=args.seed)
+                row_po = {"ok": bool(po.success), "time_s": po.time_s}
+                if po.success:
+                    from smsrs_plan.planning.trajectory import plan_trajectory
+                    row_po.update(certified=bool(check_path(chain, po.waypoints_rad).certified),
+                                  duration_s=plan_trajectory(po.waypoints_rad, chain).duration_s)
+                rows["pathopt"].append(row_po)
+            p = rows["plan"][-1]
+            print(f"pair {i:2d}: depth {d:.3f} m | plan {p['time_s']:.3f} s "
+                  + (f"{p['waypoints']} wp, {p['duration_s']:.1f} s vs rest {p['rest_s']:.1f} s, "
+                     f"bound {p['bound_m'] * 1e3:.2f} mm" if p["ok"] else "FAILED")
+                  + " | " + " ".join(f"{k} {'ok' if r[-1]['ok'] else 'no'} {r[-1]['time_s']:.2f} s"
+                                     for k, r in rows.items() if k != "plan" and len(r) == i + 1),
+                  flush=True)
+
+    print()
+    print("| route | pairs | solved | certified | time median s | p95 s | max s | "
+          "configurations checked (median) |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    for name, rs in rows.items():
+        if not rs:
+            continue
+        times = [r["time_s"] for r in rs]
+        solved = sum(r["ok"] for r in rs)
+        cert = sum(bool(r.get("certified")) for r in rs)
+        checks = [r["checks"] for r in rs if r.get("checks") is not None]
+        print(f"| {name} | {len(rs)} | {solved} | {cert} | {statistics.median(times):.3f} | "
+              f"{pct(times, 95):.3f} | {max(times):.3f} | "
+              f"{statistics.median(checks) if checks else float('nan'):.0f} |")
+    ok = [r for r in rows["plan"] if r["ok"]]
+    path_times = [r["path_s"] for r in rows["plan"]]
+    print(f"| plan: path finding alone (detour + check) | {len(path_times)} | | | "
+          f"{statistics.median(path_times):.3f} | {pct(path_times, 95):.3f} | {max(path_times):.3f} | |")
+    if ok:
+        ratio = [r["duration_s"] / r["rest_s"] for r in ok]
+        nonstop = sum(r["mode"] == "nonstop" for r in ok)
+        print()
+        print(f"plan trajectories: {nonstop}/{len(ok)} non-stop; duration / rest-to-rest through "
+              f"the same waypoints: median {statistics.median(ratio):.3f}, min {min(ratio):.3f}, "
+              f"max {max(ratio):.3f}; total {sum(r['duration_s'] for r in ok):.1f} s vs "
+              f"{sum(r['rest_s'] for r in ok):.1f} s")
+        print(f"smallest certified clearance bound over all plans: "
+              f"{min(r['bound_m'] for r in ok) * 1e3:.3f} mm; waypoints per path: median "
+              f"{statistics.median(r['waypoints'] for r in ok):.0f}, max {max(r['waypoints'] for r in ok)}")
+        both = [(p, q) for p, q in zip(rows["plan"], rows["pathopt"]) if p["ok"] and q["ok"]]
+        if both:
+            print(f"against today's pathopt + rest-to-rest on {len(both)} pairs: duration ratio "
+                  f"median {statistics.median(p['duration_s'] / q['duration_s'] for p, q in both):.3f}; "
+                  f"planning time ratio median "
+                  f"{statistics.median(p['time_s'] / q['time_s'] for p, q in both):.3f}")
+    omp = rows["ompl-RRTConnect"]
+    where = [p["ok"] for p, o in zip(rows["plan"], omp) if o["ok"]]
+    print(f"plan success where ompl-RRTConnect found a path: {sum(where)}/{len(where)}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,82 @@
+"""Detours (planning/detour.py): OMPL RRTConnect with the certified motion check."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from smsrs_plan.model.cases import load_state
+from smsrs_plan.model.chain import load_chain
+from smsrs_plan.model.kinematics import kinematics, pair_clearances_m
+from smsrs_plan.planning.detour import certify_segment, find_detour
+from smsrs_plan.planning.motion_check import batch_clearance, check_path, check_segment
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+
+
+@pytest.fixture(scope="module")
+def crossing(chain):
+    return (load_state(DATA / "crossing_start.toml", chain), load_state(DATA / "crossing_goal.toml", chain))
+
+
+def test_batch_clearance_is_the_model_clearance(chain):
+    Q = np.random.default_rng(1).uniform(chain.q_min_rad, chain.q_max_rad, (37, chain.n_joints))
+    moving = kinematics(chain).moving
+    np.testing.assert_allclose(batch_clearance(chain)(Q), pair_clearances_m(chain, Q)[:, moving],
+                               atol=1e-12)
+
+
+def test_certified_segments_are_clear_on_dense_samples_and_colliding_ones_rejected(chain):
+    rng = np.random.default_rng(5)
+    clear = batch_clearance(chain)
+    s = np.linspace(0, 1, 1001)[:, None]
+    verdicts = []
+    for _ in range(40):
+        q0 = rng.uniform(chain.q_min_rad, chain.q_max_rad)
+        q1 = q0 + rng.normal(0, 0.15, q0.size)
+        ok = certify_segment(clear, q0, q1, clearance_m=1e-3)
+        dense = clear(q0 + s * (q1 - q0)).min()
+        if ok:
+            assert dense > 1e-3
+        if dense <= 0:
+            assert not ok
+        verdicts.append(ok)
+    assert any(verdicts) and not all(verdicts)  # both kinds of segment were drawn
+
+
+def test_detour_of_a_colliding_segment_is_certified(chain, crossing):
+    q0, q1 = crossing
+    assert check_segment(chain, q0, q1).collision
+    res = find_detour(chain, q0, q1, seed=0)
+    assert res.success, res.message
+    W = res.waypoints_rad
+    np.testing.assert_array_equal(W[0], q0)
+    np.testing.assert_array_equal(W[-1], q1)
+    assert len(W) >= 3
+    assert np.all(chain.within_limits(W))
+    again = check_path(chain, W)
+    assert again.certified and again.clearance_lower_bound_m > 0
+    s = np.linspace(0, 1, 501)[:, None]
+    for a, b in zip(W[:-1], W[1:]):
+        assert pair_clearances_m(chain, a + s * (b - a)).min() > 0
+
+
+def test_same_seed_same_detour(chain, crossing):
+    a = find_detour(chain, *crossing, seed=3)
+    b = find_detour(chain, *crossing, seed=3)
+    np.testing.assert_array_equal(a.waypoints_rad, b.waypoints_rad)
+
+
+def test_enclosed_goal_has_no_detour():
+    ring = load_chain(DATA / "ring.toml")
+    q0 = load_state(DATA / "ring_start.toml", ring)
+    q1 = load_state(DATA / "ring_goal.toml", ring)
+    assert pair_clearances_m(ring, q0).min() > 0 and pair_clearances_m(ring, q1).min() > 0
+    res = find_detour(ring, q0, q1, time_limit_s=0.3)
+    assert not res.success and res.waypoints_rad is None
+    assert "no collision-free path" in res.message
+
+
+def test_unknown_planner(chain, crossing):
+    with pytest.raises(ValueError, match="planner"):
+        find_detour(chain, *crossing, planner="Dijkstra")
