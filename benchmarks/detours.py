@@ -6,9 +6,10 @@ motion check finds a real collision on the straight segment between them. Each p
 interleaved in this order in one process:
 
 - plan: `smsrs_plan.plan(start, goal)` with the defaults (OMPL RRTConnect + the certified motion
-  check, non-stop trajectory), wall time of the whole call;
-- rest: the same waypoints as a rest-to-rest trajectory (the duration the non-stop one is
-  compared with; that is what `plan --trajectory rest-to-rest` executes);
+  check, non-stop trajectory), wall time of the whole call; each plan also reports the
+  rest-to-rest trajectory through the same waypoints (what `plan --trajectory rest-to-rest`
+  executes), the duration the non-stop one is compared with;
+- plan --path detour+shorten: the same detour, then shortened by IPOPT (`pathopt.shorten_path`);
 - ompl-RRTConnect, ompl-BKPIECE1: OMPL as it comes, the project's compiled clearance as the
   state validity checker (every moving pair above 1 mm), OMPL's discrete motion validator at its
   default resolution, `simplifySolution`, time limit --ompl-time;
@@ -123,8 +124,13 @@ def main() -> None:
     depth = [d for *_, d in pairs]
     print(f"{len(pairs)} pairs (seed {args.seed}): straight segment overlaps by {min(depth):.3f} .. "
           f"{max(depth):.3f} m (median {statistics.median(depth):.3f} m)")
-    rows = {k: [] for k in ("plan", "ompl-RRTConnect", "ompl-BKPIECE1", "pathopt")}
+    routes = {"plan": {}, "plan --path detour+shorten": {"path_method": "detour+shorten"}}
+    rows = {k: [] for k in (*routes, "ompl-RRTConnect", "ompl-BKPIECE1", "pathopt")}
     plan("current", "current")  # warm-up: compiles the clearance once (cached on disk after)
+    from smsrs_plan.planning.pathopt import shorten_path
+    t0 = time.perf_counter()
+    shorten_path(chain, np.vstack([pairs[0][0], pairs[0][1]]))  # warm-up: builds the NLP once
+    print(f"detour+shorten: building its NLP took {time.perf_counter() - t0:.2f} s (once per process)")
     with tempfile.TemporaryDirectory() as tmp:
         for i, (q0, q1, d) in enumerate(pairs):
             files = []
@@ -132,24 +138,26 @@ def main() -> None:
                 f = Path(tmp) / f"pair{i}_{tag}.toml"
                 f.write_text(f'chain = "smsrs9"\nq_deg = {np.degrees(q).tolist()}\n')
                 files.append(f)
-            t0 = time.perf_counter()
-            try:
-                res = plan(files[0], files[1], seed=args.seed)
-                ok = True
-            except Exception as err:  # PlanningError: no plan
-                res, ok = None, False
-                print(f"pair {i}: plan failed: {err}")
-            t = time.perf_counter() - t0
-            row = {"ok": ok, "time_s": t, "path_s": res.timing_s["path"] if ok else t}
-            if ok:
-                again = check_path(chain, res.waypoints_rad)
-                samples = pair_clearances_m(chain, res.trajectory.q_rad).min()
-                row.update(certified=bool(res.check.certified and again.certified and samples > 0),
-                           duration_s=res.trajectory.duration_s,
-                           rest_s=res.trajectory.rest_to_rest_duration_s, mode=res.trajectory.mode,
-                           waypoints=len(res.waypoints_rad), bound_m=res.check.clearance_lower_bound_m,
-                           checks=res.path.n_configurations)
-            rows["plan"].append(row)
+            for route, options in routes.items():
+                t0 = time.perf_counter()
+                try:
+                    res = plan(files[0], files[1], seed=args.seed, **options)
+                    ok = True
+                except Exception as err:  # PlanningError: no plan
+                    res, ok = None, False
+                    print(f"pair {i}: {route} failed: {err}")
+                t = time.perf_counter() - t0
+                row = {"ok": ok, "time_s": t, "path_s": res.timing_s["path"] if ok else t}
+                if ok:
+                    again = check_path(chain, res.waypoints_rad)
+                    samples = pair_clearances_m(chain, res.trajectory.q_rad).min()
+                    row.update(certified=bool(res.check.certified and again.certified and samples > 0),
+                               duration_s=res.trajectory.duration_s,
+                               rest_s=res.trajectory.rest_to_rest_duration_s,
+                               mode=res.trajectory.mode, waypoints=len(res.waypoints_rad),
+                               bound_m=res.check.clearance_lower_bound_m,
+                               checks=res.path.n_configurations)
+                rows[route].append(row)
             for name in ("RRTConnect", "BKPIECE1"):
                 okp, W, tp, n_checks = ompl_plain(chain, q0, q1, name, args.ompl_time, args.seed)
                 cert = bool(okp and check_path(chain, W).certified)
@@ -163,13 +171,15 @@ def main() -> None:
                     row_po.update(certified=bool(check_path(chain, po.waypoints_rad).certified),
                                   duration_s=plan_trajectory(po.waypoints_rad, chain).duration_s)
                 rows["pathopt"].append(row_po)
-            p = rows["plan"][-1]
-            print(f"pair {i:2d}: depth {d:.3f} m | plan {p['time_s']:.3f} s "
-                  + (f"{p['waypoints']} wp, {p['duration_s']:.1f} s vs rest {p['rest_s']:.1f} s, "
-                     f"bound {p['bound_m'] * 1e3:.2f} mm" if p["ok"] else "FAILED")
-                  + " | " + " ".join(f"{k} {'ok' if r[-1]['ok'] else 'no'} {r[-1]['time_s']:.2f} s"
-                                     for k, r in rows.items() if k != "plan" and len(r) == i + 1),
-                  flush=True)
+            line = f"pair {i:2d}: depth {d:.3f} m"
+            for route in routes:
+                p = rows[route][-1]
+                line += (f" | {route} {p['time_s']:.3f} s " + (
+                    f"{p['waypoints']} wp, {p['duration_s']:.1f} s vs rest {p['rest_s']:.1f} s, "
+                    f"bound {p['bound_m'] * 1e3:.2f} mm" if p["ok"] else "FAILED"))
+            line += " | " + " ".join(f"{k} {'ok' if r[-1]['ok'] else 'no'} {r[-1]['time_s']:.2f} s"
+                                     for k, r in rows.items() if k not in routes and len(r) == i + 1)
+            print(line, flush=True)
 
     print()
     print("| route | pairs | solved | certified | time median s | p95 s | max s | "
@@ -185,27 +195,31 @@ def main() -> None:
         print(f"| {name} | {len(rs)} | {solved} | {cert} | {statistics.median(times):.3f} | "
               f"{pct(times, 95):.3f} | {max(times):.3f} | "
               f"{statistics.median(checks) if checks else float('nan'):.0f} |")
-    ok = [r for r in rows["plan"] if r["ok"]]
-    path_times = [r["path_s"] for r in rows["plan"]]
-    print(f"| plan: path finding alone (detour + check) | {len(path_times)} | | | "
-          f"{statistics.median(path_times):.3f} | {pct(path_times, 95):.3f} | {max(path_times):.3f} | |")
-    if ok:
+    for route in routes:
+        path_times = [r["path_s"] for r in rows[route]]
+        print(f"| {route}: path finding alone | {len(path_times)} | | | "
+              f"{statistics.median(path_times):.3f} | {pct(path_times, 95):.3f} | "
+              f"{max(path_times):.3f} | |")
+    print()
+    for route in routes:
+        ok = [r for r in rows[route] if r["ok"]]
+        if not ok:
+            continue
         ratio = [r["duration_s"] / r["rest_s"] for r in ok]
         nonstop = sum(r["mode"] == "nonstop" for r in ok)
-        print()
-        print(f"plan trajectories: {nonstop}/{len(ok)} non-stop; duration / rest-to-rest through "
+        print(f"{route}: {nonstop}/{len(ok)} trajectories non-stop; duration / rest-to-rest through "
               f"the same waypoints: median {statistics.median(ratio):.3f}, min {min(ratio):.3f}, "
-              f"max {max(ratio):.3f}; total {sum(r['duration_s'] for r in ok):.1f} s vs "
-              f"{sum(r['rest_s'] for r in ok):.1f} s")
-        print(f"smallest certified clearance bound over all plans: "
-              f"{min(r['bound_m'] for r in ok) * 1e3:.3f} mm; waypoints per path: median "
+              f"max {max(ratio):.3f}; duration median {statistics.median(r['duration_s'] for r in ok):.2f} s "
+              f"(rest-to-rest {statistics.median(r['rest_s'] for r in ok):.2f} s); smallest certified "
+              f"clearance bound {min(r['bound_m'] for r in ok) * 1e3:.3f} mm; waypoints median "
               f"{statistics.median(r['waypoints'] for r in ok):.0f}, max {max(r['waypoints'] for r in ok)}")
-        both = [(p, q) for p, q in zip(rows["plan"], rows["pathopt"]) if p["ok"] and q["ok"]]
+        both = [(p, q) for p, q in zip(rows[route], rows["pathopt"]) if p["ok"] and q["ok"]]
         if both:
-            print(f"against today's pathopt + rest-to-rest on {len(both)} pairs: duration ratio "
-                  f"median {statistics.median(p['duration_s'] / q['duration_s'] for p, q in both):.3f}; "
-                  f"planning time ratio median "
-                  f"{statistics.median(p['time_s'] / q['time_s'] for p, q in both):.3f}")
+            print(f"  against today's pathopt + rest-to-rest on the first {len(both)} pairs: duration "
+                  f"ratio median {statistics.median(p['duration_s'] / q['duration_s'] for p, q in both):.3f} "
+                  f"(min {min(p['duration_s'] / q['duration_s'] for p, q in both):.3f}, max "
+                  f"{max(p['duration_s'] / q['duration_s'] for p, q in both):.3f}); planning time "
+                  f"ratio median {statistics.median(p['time_s'] / q['time_s'] for p, q in both):.3f}")
     omp = rows["ompl-RRTConnect"]
     where = [p["ok"] for p, o in zip(rows["plan"], omp) if o["ok"]]
     print(f"plan success where ompl-RRTConnect found a path: {sum(where)}/{len(where)}")

@@ -222,9 +222,10 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--ik-select", choices=("nearest", "best"), default="nearest",
                     help="nearest (default): among equally accurate IK solutions the one nearest "
                          "the start; best: the IK's own solution")
-    pl.add_argument("--path", choices=("detour", "pathopt"), default="detour",
+    pl.add_argument("--path", choices=("detour", "detour+shorten", "pathopt"), default="detour",
                     help="when the straight motion collides: detour (default; OMPL RRTConnect with "
-                         "the certified motion check) or pathopt (CasADi path optimisation, slower)")
+                         "the certified motion check), detour+shorten (then shortened by IPOPT: "
+                         "shorter motion, slower planning) or pathopt (CasADi path optimisation)")
     pl.add_argument("--trajectory", choices=("nonstop", "rest-to-rest"), default="nonstop",
                     help="nonstop (default): pass waypoints without stopping when that timed motion "
                          "is certified collision-free; rest-to-rest: stop at every waypoint")

@@ -176,7 +176,8 @@ def batch_clearance(chain: Chain) -> BatchClearance:
 
 
 def check_timed(chain: Chain, state_at, duration_s: float, *, dt_s: float = 0.1,
-                clearance_tol_m: float = 1e-9, max_checks: int = 200_000) -> MotionCheck:
+                clearance_tol_m: float = 1e-9, target_m: float = 1e-3,
+                max_checks: int = 200_000) -> MotionCheck:
     """Certify a timed motion ``q(t)``, ``t ∈ [0, duration_s]``, whatever its path (curved or not).
 
     ``state_at(t_s)`` maps an array of times (s) to ``(Q_rad, V_rad_s)``, each (len(t), n_joints):
@@ -185,7 +186,8 @@ def check_timed(chain: Chain, state_at, duration_s: float, *, dt_s: float = 0.1,
     ``t_a < t_b`` joint k's speed cannot exceed ``V_k = (|q̇_k(t_a)| + |q̇_k(t_b)| + a_k·Δt) / 2``,
     so a pair's clearance cannot fall below ``(c(t_a) + c(t_b) − (L @ V)·Δt) / 2`` (``L``: the
     Lipschitz matrix, m/rad). Starting from a grid of step ``dt_s``, intervals whose bound is not
-    above ``clearance_tol_m`` are halved (all new midpoints of a level in one batched call) until
+    above ``clearance_tol_m`` (nor above ``target_m`` or half the clearance at its ends, whichever
+    is smaller: so the bound reported is not needlessly loose) are halved (all new midpoints of a level in one batched call) until
     every bound is positive (certified), a checked time collides (``collision``), an interval
     shrinks below 1 µs or ``max_checks`` configurations were evaluated (not certified).
     ``s_at_min`` is the time (s) of the smallest clearance found; pairs whose distance no joint
@@ -210,7 +212,8 @@ def check_timed(chain: Chain, state_at, duration_s: float, *, dt_s: float = 0.1,
         width = tb - ta
         speed = (va + vb + amax * width[:, None]) / 2
         bound = ((ca_ + cb_ - (speed @ clear.lipschitz_m.T) * width[:, None]) / 2).min(axis=1)
-        done = bound > clearance_tol_m
+        ends = np.minimum(ca_.min(axis=1), cb_.min(axis=1))
+        done = bound > np.maximum(clearance_tol_m, np.minimum(target_m, ends / 2))
         if done.any():
             lower = min(lower, float(bound[done].min()))
         if done.all():

@@ -31,7 +31,7 @@ from .trajectory import TrajectoryResult, plan_trajectory
 
 __all__ = ["SCALES", "waypoint_velocities", "nonstop_segments", "plan_nonstop_trajectory"]
 
-SCALES = (2.0, 1.5, 1.0, 0.5, 0.25)  # waypoint-velocity scales tried; the shortest certified wins
+SCALES = (4.0, 3.0, 2.0, 1.5, 1.0, 0.5, 0.25)  # waypoint-velocity scales tried; the shortest certified wins
 
 
 def waypoint_velocities(waypoints_rad: np.ndarray, segment_durations_s: np.ndarray,

@@ -30,7 +30,8 @@ from ..model.chain import Chain
 from ..model.kinematics import kinematics
 from .motion_check import check_path, check_segment
 
-__all__ = ["PathResult", "find_path", "PATH_IPOPT_OPTIONS", "KNOT_COUNTS"]
+__all__ = ["PathResult", "find_path", "shorten_path", "PATH_IPOPT_OPTIONS", "KNOT_COUNTS",
+           "SHORTEN_KNOTS"]
 
 PATH_IPOPT_OPTIONS = {
     "tol": 1e-8,
@@ -41,6 +42,7 @@ PATH_IPOPT_OPTIONS = {
     "mu_strategy": "adaptive",
 }
 KNOT_COUNTS = (3, 7, 15, 31)  # tried in turn until a certified path is found
+SHORTEN_KNOTS = 7  # knots of shorten_path (7: 0.3-1 s per solve measured, benchmarks/detours.py)
 
 
 class PathResult(OptimizeResult):
@@ -51,7 +53,7 @@ class PathResult(OptimizeResult):
 
 
 @functools.lru_cache(maxsize=32)
-def _path_problem(chain: Chain, n_knots: int, clearance_m: float, options: tuple):
+def _path_problem(chain: Chain, n_knots: int, clearance_m: float, options: tuple, expand: bool = False):
     n = chain.n_joints
     kin = kinematics(chain)
     clear = ca.Function("clearance", [kin.q], [kin.clearance_moving])
@@ -67,7 +69,8 @@ def _path_problem(chain: Chain, n_knots: int, clearance_m: float, options: tuple
     g_clear = ca.vec(C[:, :-1] + C[:, 1:] - ca.DM(L) @ W)   # ≥ 2·clearance
     nlp = {"x": ca.vertcat(ca.vec(Q), ca.vec(W)), "p": ca.vertcat(q0, q1),
            "f": ca.sumsqr(dQ), "g": ca.vertcat(g_abs, g_clear)}
-    solver = ca.nlpsol("path", "ipopt", nlp, {"ipopt": dict(options), "print_time": False})
+    solver = ca.nlpsol("path", "ipopt", nlp, {"ipopt": dict(options), "print_time": False,
+                                              "expand": bool(expand)})
     lbg = np.r_[np.zeros(g_abs.numel()), np.full(g_clear.numel(), 2 * clearance_m)]
     lbx = np.r_[np.tile(chain.q_min_rad, n_knots), np.zeros(n * (n_knots + 1))]
     ubx = np.r_[np.tile(chain.q_max_rad, n_knots), np.full(n * (n_knots + 1), np.inf)]
@@ -141,3 +144,49 @@ def find_path(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *,
                       time_s=time.perf_counter() - t0,
                       message=f"no collision-free path found ({len(attempts)} path optimisations, "
                               f"knot counts tried: {list(knot_counts)})")
+
+
+def _resample(W: np.ndarray, n_knots: int) -> np.ndarray:
+    """``n_knots`` interior points evenly spread by length along the polyline through ``W``."""
+    cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(W, axis=0), axis=1))]
+    s = np.linspace(0.0, cum[-1], n_knots + 2)[1:-1]
+    return np.array([np.interp(s, cum, W[:, j]) for j in range(W.shape[1])]).T
+
+
+def shorten_path(chain: Chain, waypoints_rad: np.ndarray, *, clearance_m: float = 1e-3,
+                 n_knots: int | None = None, max_iter: int = 100) -> PathResult:
+    """The path optimisation of :func:`find_path`, started from a collision-free path.
+
+    ``waypoints_rad`` (K, n_joints), e.g. an OMPL detour, is resampled to ``n_knots`` (default
+    :data:`SHORTEN_KNOTS`) interior knots by length; IPOPT (the problem expanded to SX, exact
+    Hessian, at most ``max_iter`` iterations) shortens it, the knots the checker shows
+    unnecessary are dropped, and the answer counts only when the motion checker certifies it.
+    ``success`` false means: keep the path you had.
+    """
+    t0 = time.perf_counter()
+    W0 = np.asarray(waypoints_rad, float)
+    q0, q1 = W0[0], W0[-1]
+    n_knots = SHORTEN_KNOTS if n_knots is None else int(n_knots)
+    options = tuple(sorted({**PATH_IPOPT_OPTIONS, "max_iter": int(max_iter)}.items()))
+    solver, lbx, ubx, lbg = _path_problem(chain, n_knots, float(clearance_m), options, True)
+    guess = _resample(W0, n_knots)
+    nodes = np.vstack([q0, guess, q1])
+    w0 = np.abs(np.diff(nodes, axis=0)) + 1e-3
+    sol = solver(x0=np.r_[guess.ravel(), w0.ravel()], p=np.r_[q0, q1], lbx=lbx, ubx=ubx, lbg=lbg,
+                 ubg=np.inf)
+    status = solver.stats().get("return_status", "?")
+    knots = np.clip(np.array(sol["x"]).ravel()[:n_knots * q0.size].reshape(n_knots, q0.size),
+                    chain.q_min_rad, chain.q_max_rad)
+    W = np.vstack([q0, knots, q1])
+    check = check_path(chain, W)
+    attempts = [{"knots": n_knots, "initial_guess": "given path", "status": status,
+                 "certified": check.certified}]
+    if not check.certified:
+        return PathResult(success=False, waypoints_rad=None, check=check, knots=n_knots,
+                          attempts=attempts, time_s=time.perf_counter() - t0,
+                          message=f"the shortened path is not certified ({status})")
+    W = _shortcut(chain, W)
+    final = check_path(chain, W)
+    return PathResult(success=True, waypoints_rad=W, check=final, knots=n_knots, attempts=attempts,
+                      time_s=time.perf_counter() - t0,
+                      message=f"path shortened by IPOPT ({status}): {len(W) - 2} waypoint(s)")

@@ -31,14 +31,15 @@ from ..model.kinematics import kinematics, module_pairs, pair_clearances_m
 from .detour import find_detour
 from .motion_check import MotionCheck, check_segment, sampled_collision
 from .nonstop import plan_nonstop_trajectory
-from .pathopt import find_path
+from .pathopt import find_path, shorten_path
 from .trajectory import plan_trajectory
 
 __all__ = ["PlanningError", "PlanResult", "Endpoint", "resolve_endpoint", "plan", "describe_plan", "IK_SELECT",
            "PATH_METHODS", "TRAJECTORY_MODES"]
 
 IK_SELECT = ("nearest", "best")
-PATH_METHODS = ("detour", "pathopt")  # OMPL RRTConnect (planning/detour.py) or CasADi (pathopt.py)
+# OMPL RRTConnect (planning/detour.py), the same then shortened by CasADi, or CasADi alone (pathopt.py)
+PATH_METHODS = ("detour", "detour+shorten", "pathopt")
 TRAJECTORY_MODES = ("nonstop", "rest-to-rest")
 
 
@@ -164,7 +165,9 @@ def plan(start: str | os.PathLike, goal: str | os.PathLike, *,
 
     ``path_method`` when the straight segment collides: ``detour`` (default; OMPL RRTConnect with
     the certified motion check, :func:`~smsrs_plan.planning.detour.find_detour`, planning time
-    limit ``detour_time_s``) or ``pathopt`` (CasADi knot optimisation). ``trajectory``:
+    limit ``detour_time_s``), ``detour+shorten`` (that path then shortened by IPOPT,
+    :func:`~smsrs_plan.planning.pathopt.shorten_path`: shorter motions, slower planning) or
+    ``pathopt`` (CasADi knot optimisation from straight and bent guesses). ``trajectory``:
     ``nonstop`` (default; passes waypoints without stopping when that timed motion is certified,
     :mod:`~smsrs_plan.planning.nonstop`) or ``rest-to-rest`` (stops at every waypoint; the executed
     path is exactly the piecewise straight one).
@@ -216,8 +219,14 @@ def plan(start: str | os.PathLike, goal: str | os.PathLike, *,
         waypoints = np.vstack([q_start, q_goal])
         check: MotionCheck = direct_check
     else:
-        if path_method == "detour":
+        if path_method.startswith("detour"):
             path = find_detour(chain, q_start, q_goal, seed=seed, time_limit_s=detour_time_s)
+            if path.success and path_method == "detour+shorten":
+                short = shorten_path(chain, path.waypoints_rad)
+                path.update(shortened=short)
+                if short.success:
+                    path.update(waypoints_rad=short.waypoints_rad, check=short.check,
+                                message=f"{path.message}; {short.message}")
         else:
             path = find_path(chain, q_start, q_goal, seed=seed, knot_counts=knot_counts)
         if not path.success:
@@ -288,7 +297,8 @@ def describe_plan(res: PlanResult) -> str:
         lines.append(f"  side {side}: " + " ".join(f"{signed[i]:+.1f}" for i in cols))
     tr = res.trajectory
     segs = len(res.waypoints_rad) - 1
-    finder = "OMPL detour" if res.path_method == "detour" else "path optimisation"
+    finder = {"detour": "OMPL detour", "detour+shorten": "OMPL detour, shortened"}.get(
+        res.path_method, "path optimisation")
     how = "straight segment" if res.direct else f"{segs} segments ({finder})"
     mode = tr.get("mode", "rest-to-rest")
     if not res.direct:

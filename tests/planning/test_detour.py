@@ -80,3 +80,29 @@ def test_enclosed_goal_has_no_detour():
 def test_unknown_planner(chain, crossing):
     with pytest.raises(ValueError, match="planner"):
         find_detour(chain, *crossing, planner="Dijkstra")
+
+
+def _length(W):
+    return float(np.linalg.norm(np.diff(W, axis=0), axis=1).sum())
+
+
+def test_shortened_detour_is_certified_and_not_longer(chain, crossing):
+    from smsrs_plan.planning.pathopt import shorten_path
+    res = find_detour(chain, *crossing, seed=0)
+    short = shorten_path(chain, res.waypoints_rad)
+    assert short.success, short.message
+    W = short.waypoints_rad
+    np.testing.assert_array_equal(W[0], crossing[0])
+    np.testing.assert_array_equal(W[-1], crossing[1])
+    assert check_path(chain, W).certified
+    assert _length(W) <= _length(res.waypoints_rad) + 1e-9
+
+
+def test_straightening_keeps_the_path_certified_and_ends_fixed(chain, crossing):
+    from smsrs_plan.planning.detour import straighten_joints
+    raw = find_detour(chain, *crossing, seed=1, simplify=False).waypoints_rad
+    W = straighten_joints(batch_clearance(chain), raw)
+    np.testing.assert_array_equal(W[[0, -1]], raw[[0, -1]])
+    assert check_path(chain, W).certified
+    travel = lambda P: np.abs(np.diff(P, axis=0)).sum()  # noqa: E731
+    assert travel(W) <= travel(raw)
