@@ -103,6 +103,35 @@ def ompl_plain(chain, q0, q1, planner: str, time_limit_s: float, seed: int, clea
     return ok, W, t, count[0]
 
 
+def cli_processes(runs: int) -> None:
+    """Whole processes, as a user runs them, on the crossing pair: today's route and the new one,
+    interleaved."""
+    import subprocess
+    data = Path(__file__).resolve().parents[1] / "tests" / "data"
+    routes = {"--path pathopt --trajectory rest-to-rest (before)": ["--path", "pathopt",
+                                                                   "--trajectory", "rest-to-rest"],
+              "default (detour, nonstop)": [],
+              "--path detour+shorten": ["--path", "detour+shorten"]}
+    times = {k: [] for k in routes}
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(runs):
+            for k, (name, extra) in enumerate(routes.items()):
+                t0 = time.perf_counter()
+                done = subprocess.run([sys.executable, "-m", "smsrs_plan.cli", "plan", "--from",
+                                       str(data / "crossing_start.toml"), "--to",
+                                       str(data / "crossing_goal.toml"), "--out",
+                                       str(Path(tmp) / f"run{r}-route{k}"), "--quiet",
+                                       *extra], capture_output=True, text=True)
+                times[name].append(time.perf_counter() - t0)
+                if done.returncode != 0:
+                    print(f"{name}: exit {done.returncode}: {done.stderr.strip()}")
+    print()
+    print(f"whole `smsrs-plan plan --from tests/data/crossing_start.toml --to "
+          f"tests/data/crossing_goal.toml` processes, {runs} each, interleaved:")
+    for name, ts in times.items():
+        print(f"  {name}: median {statistics.median(ts):.2f} s (min {min(ts):.2f}, max {max(ts):.2f})")
+
+
 def pct(values, q):
     return float(np.percentile(values, q)) if values else float("nan")
 
@@ -114,6 +143,8 @@ def main() -> None:
     parser.add_argument("--min-gap-mm", type=float, default=10.0)
     parser.add_argument("--ompl-time", type=float, default=10.0)
     parser.add_argument("--pathopt", type=int, default=10, help="pairs also run through pathopt")
+    parser.add_argument("--cli-runs", type=int, default=3,
+                        help="whole `smsrs-plan plan` processes per route on tests/data/crossing_*")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     chain = load_chain("smsrs9")
@@ -220,6 +251,8 @@ def main() -> None:
                   f"(min {min(p['duration_s'] / q['duration_s'] for p, q in both):.3f}, max "
                   f"{max(p['duration_s'] / q['duration_s'] for p, q in both):.3f}); planning time "
                   f"ratio median {statistics.median(p['time_s'] / q['time_s'] for p, q in both):.3f}")
+    if args.cli_runs:
+        cli_processes(args.cli_runs)
     omp = rows["ompl-RRTConnect"]
     where = [p["ok"] for p, o in zip(rows["plan"], omp) if o["ok"]]
     print(f"plan success where ompl-RRTConnect found a path: {sum(where)}/{len(where)}")

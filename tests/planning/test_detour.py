@@ -63,8 +63,10 @@ def test_detour_of_a_colliding_segment_is_certified(chain, crossing):
 
 def test_same_seed_same_detour(chain, crossing):
     a = find_detour(chain, *crossing, seed=3)
+    other = find_detour(chain, *crossing, seed=5)  # another seed in between changes nothing
     b = find_detour(chain, *crossing, seed=3)
     np.testing.assert_array_equal(a.waypoints_rad, b.waypoints_rad)
+    assert other.success
 
 
 def test_enclosed_goal_has_no_detour():
