@@ -23,7 +23,7 @@ Angles in radians, times in seconds; per-joint limits in rad/s, rad/s², rad/s³
 from __future__ import annotations
 
 import numpy as np
-from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
+from ruckig import InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
 
 from ..model.chain import Chain
 from .motion_check import MotionCheck, check_timed
@@ -71,7 +71,7 @@ def nonstop_segments(waypoints_rad: np.ndarray, velocities_rad_s: np.ndarray,
         traj = Trajectory(n)
         try:
             result = Ruckig(n).calculate(inp, traj)
-        except RuntimeError:
+        except (RuckigError, RuntimeError):  # e.g. a velocity a rounding error put past its limit
             return None
         if result not in (Result.Working, Result.Finished):
             return None

@@ -136,3 +136,14 @@ def test_enclosed_goal_exits_3_and_writes_nothing(tmp_path, monkeypatch, capsys)
     assert code == 3
     assert "no collision-free path" in capsys.readouterr().err
     assert not out.exists() and not list(tmp_path.iterdir())
+
+
+def test_velocities_ruckig_refuses_mean_no_candidate(chain):
+    from smsrs_plan.planning.nonstop import nonstop_segments
+    W = np.zeros((3, chain.n_joints))
+    W[1, 0], W[2, 0] = 0.2, 0.4
+    V = np.zeros_like(W)
+    V[1, 0] = 2 * chain.velocity_max_rad_s[0]  # beyond the limit: ruckig refuses it
+    assert nonstop_segments(W, V, chain) is None
+    V[1, 0] = 0.5 * chain.velocity_max_rad_s[0]
+    assert len(nonstop_segments(W, V, chain)) == 2
