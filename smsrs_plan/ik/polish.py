@@ -29,7 +29,7 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import OptimizeResult
 
-from ..model.fitness import Fitness, SymbolicModel, pose_weight
+from ..model.fitness import Fitness, SymbolicModel, attitude_weight, pose_weight
 from .nlp import (CONVERGED, Problem, collision_constraints, normalised_errors, run_problem,
                   scored_terms)
 
@@ -117,7 +117,7 @@ def _exact_position(model: SymbolicModel, options: tuple) -> Problem:
     for k in range(n):
         dp.append(model.p_error[k] / model.position_scale[k])  # p_rel − p̂, in units of ‖p̂‖
         f_R = ca.sqrt(model.sq_attitude[k] / model.attitude_scale[k] ** 2 + 1e-30)
-        objective += (1 - pose_weight(f_R)) * f_R
+        objective += attitude_weight(f_R) * f_R
     g_col, lb_col = collision_constraints(model)
     g = ca.vertcat(*dp, g_col)
     nlp = {"x": model.q, "p": model.target, "f": objective, "g": g}

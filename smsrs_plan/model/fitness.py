@@ -30,8 +30,8 @@ from .compiled import compile_function
 from .kinematics import Kinematics, kinematics, module_poses
 
 __all__ = ["COLLISION_PENALTY", "TARGET_SIZE", "Fitness", "build_fitness", "SymbolicModel",
-           "symbolic_model", "pose_weight", "pair_errors", "pair_terms", "target_vector",
-           "default_threads"]
+           "symbolic_model", "pose_weight", "attitude_weight", "pair_errors", "pair_terms",
+           "target_vector", "default_threads"]
 
 COLLISION_PENALTY = 1e4  # Δ of Eq. (18), per colliding pair of modules
 CHUNK = 32    # points per call of the compiled batch (one C loop; amortises the call overhead)
@@ -58,6 +58,13 @@ def default_threads() -> int:
 def pose_weight(f_R):
     """ε of Eq. (8), ``0.7·exp(−f_R) + 0.3``: the weight of the position error in Eq. (7)."""
     return 0.7 * ca.exp(-f_R) + 0.3
+
+
+def attitude_weight(f_R):
+    """``1 − ε`` of Eq. (8), the weight of the attitude error in Eq. (7), written as
+    ``0.7·(1 − exp(−f_R))``: the same value without the cancellation of ``1 − (0.7·e + 0.3)``
+    near ``f_R = 0`` (where the polish's exact-position stage works)."""
+    return 0.7 * (1 - ca.exp(-f_R))
 
 
 @dataclass(frozen=True, eq=False)
