@@ -12,9 +12,10 @@ import os
 import tempfile
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = ["InputError", "OutputError", "read_document", "Fields", "write_atomic", "bundled_dir", "bundled_names",
            "resolve_file"]
@@ -144,6 +145,8 @@ class Fields:
 
     def array(self, key: str, shape: tuple[int, ...]) -> np.ndarray:
         """A nested list of finite numbers of exactly ``shape``."""
+        import numpy as np  # here, not at import: the command line's --help needs no numpy
+
         value = self._get(key, _REQUIRED)
         try:
             arr = np.array(value, dtype=object)
