@@ -219,6 +219,7 @@ def find_detour(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *
         return DetourResult(success=True, waypoints_rad=W, check=check, **common,
                             message=f"collision-free detour through {len(W) - 2} waypoint(s) found "
                                     f"by OMPL {planner} in {timing['total']:.3f} s")
-    why = (f"OMPL {planner} found no collision-free path in {limit:g} s ({status})" if not solved
+    why = (f"OMPL {planner} found no collision-free path in {limit:g} s (OMPL status: {status})"
+           if not solved
            else f"the path OMPL {planner} found is not certified ({check.message})")
     return DetourResult(success=False, waypoints_rad=None, check=check, **common, message=why)
