@@ -41,7 +41,7 @@ __all__ = ["DetourResult", "find_detour", "certify_segment", "straighten_joints"
 
 PLANNERS = ("RRTConnect", "BKPIECE1", "KPIECE1", "RRT", "PRM", "LBKPIECE1")
 DETOUR_TIME_S = 5.0  # default planning time limit (s); a path that exists is found in far less
-_MAX_DEPTH = 14      # bisection levels of certify_segment (intervals down to 1/16384 of a segment)
+_MAX_DEPTH = 24      # bisection levels of certify_segment (intervals down to 2^-24 of a segment)
 
 
 class DetourResult(OptimizeResult):
@@ -58,7 +58,7 @@ def certify_segment(clearance: BatchClearance, q0_rad: np.ndarray, q1_rad: np.nd
     """True when the straight segment q0 → q1 keeps every moving pair above ``clearance_m`` (m).
 
     Certified, not sampled: see the module docstring. ``c0``, ``c1``: the end clearances when
-    already known. False also when 2^14 intervals would not settle it (a grazing contact).
+    already known. False also when 2^24 intervals would not settle it (a grazing contact).
     """
     q0 = np.asarray(q0_rad, float)
     dq = np.asarray(q1_rad, float) - q0
@@ -140,7 +140,7 @@ def find_detour(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *
     planning time (default :data:`DETOUR_TIME_S`); ``simplify``: OMPL's ``PathSimplifier``
     (``simplifyMax``: vertex reduction and shortcuts; its edges go through the same certified
     motion check), then :func:`straighten_joints`. ``clearance_m``: the margin every edge keeps
-    (m). Both ends must be valid.
+    (m); an end closer than that lowers it to a quarter of the end's own clearance.
     """
     if planner not in PLANNERS:
         raise ValueError(f"planner must be one of {PLANNERS}, not {planner!r}")
@@ -151,6 +151,9 @@ def find_detour(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *
     evals0 = clearance.evaluations
     n = chain.n_joints
     q0, q1 = np.asarray(q_start_rad, float), np.asarray(q_goal_rad, float)
+    ends = clearance(np.vstack([q0, q1]))
+    if ends.min() > 0:  # an end closer than clearance_m (a contact task) keeps a quarter of its gap
+        clearance_m = min(float(clearance_m), float(ends.min()) / 4)
 
     space = ob.RealVectorStateSpace(n)
     bounds = ob.RealVectorBounds(n)

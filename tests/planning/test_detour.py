@@ -108,3 +108,17 @@ def test_straightening_keeps_the_path_certified_and_ends_fixed(chain, crossing):
     assert check_path(chain, W).certified
     travel = lambda P: np.abs(np.diff(P, axis=0)).sum()  # noqa: E731
     assert travel(W) <= travel(raw)
+
+
+def test_start_closer_than_the_margin_still_gets_a_detour(chain, crossing):
+    """A start 0.3 mm from contact (less than the 1 mm margin) is collision-free: it still plans."""
+    from scipy.optimize import brentq
+    q0, q1 = crossing
+    clear = batch_clearance(chain)
+    gap = lambda s: clear(q0 + s * (q1 - q0)).min() - 3e-4  # noqa: E731
+    s = brentq(gap, 0.0, 0.33)  # the straight segment first overlaps at s ≈ 0.33
+    q_near = q0 + s * (q1 - q0)
+    assert 0 < clear(q_near).min() < 1e-3
+    res = find_detour(chain, q_near, q1, seed=0)
+    assert res.success, res.message
+    assert check_path(chain, res.waypoints_rad).certified
