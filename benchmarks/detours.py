@@ -13,7 +13,11 @@ interleaved in this order in one process:
 - ompl-RRTConnect, ompl-BKPIECE1: OMPL as it comes, the project's compiled clearance as the
   state validity checker (every moving pair above 1 mm), OMPL's discrete motion validator at its
   default resolution, `simplifySolution`, time limit --ompl-time;
-- pathopt (the first --pathopt pairs only; it takes seconds): today's CasADi path optimisation.
+- pathopt (the first --pathopt pairs only; it takes seconds): today's CasADi path optimisation;
+- toppra (when installed: `pip install -e ".[peers]"`): the time-optimal parametrisation of a
+  cubic spline through the plan's waypoints under the velocity and acceleration limits only
+  (toppra has no jerk limits): a lower bound of sorts for the non-stop duration on that path, its
+  jerk reported against the limit, its timed motion put through `check_timed`.
 
 Every answer is re-checked independently: the piecewise straight path with
 `motion_check.check_path` (certified or not), the plan's trajectory samples with
@@ -132,6 +136,32 @@ def cli_processes(runs: int) -> None:
         print(f"  {name}: median {statistics.median(ts):.2f} s (min {min(ts):.2f}, max {max(ts):.2f})")
 
 
+def toppra_route(chain, W):
+    """toppra along a cubic spline through ``W`` (velocity and acceleration limits; no jerk)."""
+    import toppra as ta
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+    from smsrs_plan.planning.motion_check import check_timed
+    ta.setup_logging("WARNING")
+    t0 = time.perf_counter()
+    seg = np.linalg.norm(np.diff(W, axis=0), axis=1)
+    path = ta.SplineInterpolator(np.r_[0.0, np.cumsum(seg)] / seg.sum(), W)
+    v, a = chain.velocity_max_rad_s, chain.acceleration_max_rad_s2
+    inst = algo.TOPPRA([constraint.JointVelocityConstraint(np.c_[-v, v]),
+                        constraint.JointAccelerationConstraint(np.c_[-a, a])], path,
+                       parametrizer="ParametrizeConstAccel", gridpoints=np.linspace(0, 1, 401))
+    traj = inst.compute_trajectory()
+    t_s = time.perf_counter() - t0
+    if traj is None:
+        return None
+    T = float(traj.duration)
+    t = np.linspace(0, T, 4001)
+    jerk = np.abs(np.diff(traj(t, 2), axis=0) / np.diff(t)[:, None]) / chain.jerk_max_rad_s3
+    chk = check_timed(chain, lambda x: (traj(np.atleast_1d(x)), traj(np.atleast_1d(x), 1)), T)
+    return {"duration_s": T, "time_s": t_s, "jerk_ratio": float(jerk.max()),
+            "certified": bool(chk.certified)}
+
+
 def pct(values, q):
     return float(np.percentile(values, q)) if values else float("nan")
 
@@ -147,6 +177,11 @@ def main() -> None:
                         help="whole `smsrs-plan plan` processes per route on tests/data/crossing_*")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
+    try:
+        import toppra  # noqa: F401
+        with_toppra = True
+    except ImportError:
+        with_toppra = False
     chain = load_chain("smsrs9")
     print(f"machine: {describe_machine()}")
     print(f"started {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime(time.time()))}; the machine is shared "
@@ -189,6 +224,8 @@ def main() -> None:
                                bound_m=res.check.clearance_lower_bound_m,
                                checks=res.path.n_configurations)
                 rows[route].append(row)
+                if route == "plan" and ok and with_toppra:
+                    row["toppra"] = toppra_route(chain, res.waypoints_rad)
             for name in ("RRTConnect", "BKPIECE1"):
                 okp, W, tp, n_checks = ompl_plain(chain, q0, q1, name, args.ompl_time, args.seed)
                 cert = bool(okp and check_path(chain, W).certified)
@@ -251,6 +288,15 @@ def main() -> None:
                   f"(min {min(p['duration_s'] / q['duration_s'] for p, q in both):.3f}, max "
                   f"{max(p['duration_s'] / q['duration_s'] for p, q in both):.3f}); planning time "
                   f"ratio median {statistics.median(p['time_s'] / q['time_s'] for p, q in both):.3f}")
+    tp = [(r["duration_s"], r["toppra"]) for r in rows["plan"] if r.get("toppra")]
+    if tp:
+        print(f"toppra on the plan's waypoints ({len(tp)} pairs; spline, velocity and acceleration "
+              f"limits, no jerk limit): duration median {statistics.median(t['duration_s'] for _, t in tp):.2f} s; "
+              f"non-stop ruckig / toppra median {statistics.median(d / t['duration_s'] for d, t in tp):.3f} "
+              f"(min {min(d / t['duration_s'] for d, t in tp):.3f}, max {max(d / t['duration_s'] for d, t in tp):.3f}); "
+              f"toppra's largest jerk / limit median {statistics.median(t['jerk_ratio'] for _, t in tp):.1f}; "
+              f"timed motion certified {sum(t['certified'] for _, t in tp)}/{len(tp)}; "
+              f"toppra time median {statistics.median(t['time_s'] for _, t in tp):.3f} s")
     if args.cli_runs:
         cli_processes(args.cli_runs)
     omp = rows["ompl-RRTConnect"]
