@@ -1,4 +1,14 @@
-"""Fast multistart IK: screen basins with a cheap least-squares IPOPT, polish only the best.
+"""Fast multistart IK: Levenberg–Marquardt first, then screen basins with a cheap
+least-squares IPOPT and polish only the best.
+
+Stage 0 (:mod:`smsrs_plan.ik.levenberg`): compiled Levenberg–Marquardt on the exact Jacobian
+from up to ``lm_starts`` uniform starts (their own seeded stream). The first answer that meets
+the task to ``ftol`` by the paper fitness (so inside the limits and collision-free) is the
+result: on a reachable target that is the whole solve. A zero-residual answer whose modules
+overlap is handed to the IPOPT least-squares stage (collision constraints) as a start.
+Stage 0 ends early once ``lm_probe`` starts all stopped with a residual (cost above
+``ZERO_RESIDUAL``) and none met the task: the target looks unreachable, and the IPOPT stages
+below, unchanged, find its best compromise (case2's optimum keeps its measured 10 of 10).
 
 The global stage of the paper (SHCP) spends tens of thousands of fitness evaluations to find a
 basin that IPOPT then polishes. Measured on case2 (40 uniform starts): the value a loose
@@ -35,9 +45,10 @@ import math
 import time
 
 import numpy as np
-from scipy.optimize import OptimizeResult
+from ..model.result import Result
 
 from ..model.fitness import Fitness, pair_terms
+from .levenberg import levenberg_marquardt
 from .polish import least_squares, polish
 
 __all__ = ["MultistartResult", "multistart", "SCREEN_OPTIONS", "POLISH_OPTIONS"]
@@ -54,12 +65,17 @@ SCREEN_OPTIONS = {"acceptable_tol": 1e-6, "acceptable_iter": 5, "max_iter": 80}
 # tol 1e-16 in 42-156
 POLISH_OPTIONS = {"tol": 1e-10}
 ZERO_RESIDUAL = 1e-12  # a least-squares value below this: the task is met there, polish now
+LM_STARTS = 16  # stage 0: Levenberg-Marquardt starts at most
+LM_PROBE = 8    # stage 0 ends after this many starts with a residual and none met the task
+                # (measured: 4 in a row missed a reachable 3-module pose target, 1 of 40)
+LM_COLLIDING = 2  # zero-residual but overlapping LM answers handed to IPOPT, at most
 
 
-class MultistartResult(OptimizeResult):
+class MultistartResult(Result):
     """``x`` (joint angles, rad), ``fun`` (paper fitness), ``nstarts`` (screened starts),
     ``screen`` (per start: least-squares value, paper fitness, IPOPT iterations),
-    ``polish_stages`` (per polished candidate), ``ipopt_iterations``, ``message``,
+    ``polish_stages`` (per polished candidate), ``ipopt_iterations``, ``lm_iterations`` (stage 0
+    residual and Jacobian evaluations), ``message``,
     ``timing_s`` (``screen``, ``polish``)."""
 
 
@@ -67,11 +83,13 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
                min_starts: int = 8, confirm: int = 2, confirm_rtol: float = 1e-3,
                n_candidates: int = 1, n_sample: int = 1024, min_distance_rad: float = 0.3,
                time_budget_s: float | None = None, screen_options: dict | None = None,
-               ipopt_options: dict | None = None) -> MultistartResult:
+               ipopt_options: dict | None = None, lm_starts: int = LM_STARTS,
+               lm_probe: int = LM_PROBE) -> MultistartResult:
     """Multistart least-squares screening + IPOPT polish of the best basins (see module doc).
 
     ``time_budget_s``: wall time after which no new start is screened (the polish of the
     candidates found so far still runs, so the total may exceed it by one polish).
+    ``lm_starts``, ``lm_probe``: stage 0 (module doc); ``lm_starts=0`` skips it.
     ``n_sample``: uniform points evaluated by the paper fitness (one ``fitness.batch`` call);
     every other start is the next best of them that is more than ``min_distance_rad`` (max
     norm) from the sampled starts already used, the others are fresh uniform points.
@@ -89,6 +107,34 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
         if f < best_f:
             best_q, best_f = q, f
 
+    lm, colliding = _levenberg_stage(fitness, seed, ftol, lm_starts, lm_probe,
+                                     None if time_budget_s is None else t0 + time_budget_s)
+    log.extend(lm["log"])
+    consider(lm["q"], lm["f"])
+    if best_f <= ftol:
+        return MultistartResult(x=best_q, fun=best_f, nstarts=len(log), screen=log,
+                                polish_stages=stages, ipopt_iterations=0, success=True,
+                                message="fitness tolerance reached (Levenberg-Marquardt)",
+                                lm_iterations=lm["iterations"],
+                                timing_s={"screen": time.perf_counter() - t0, "polish": 0.0})
+    for x0 in colliding:
+        q, info = least_squares(fitness, x0, ipopt_options=options)
+        iterations += info["iterations"]
+        consider(q, fitness(q))
+        log.append({"least_squares": info["objective"], "fitness": fitness(q),
+                    "iterations": info["iterations"], "restart": False, "stage": "lm_colliding"})
+        if best_f > ftol and info["objective"] < ZERO_RESIDUAL:
+            res = polish(fitness, q, ftol=ftol, ipopt_options=ipopt_options,
+                         epigraph_after_exact=False)
+            stages.append(res.stages)
+            iterations += sum(s["iterations"] for s in res.stages)
+            consider(res.x, res.fun)
+        if best_f <= ftol:
+            return MultistartResult(x=best_q, fun=best_f, nstarts=len(log), screen=log,
+                                    polish_stages=stages, ipopt_iterations=iterations,
+                                    success=True, message="fitness tolerance reached",
+                                    lm_iterations=lm["iterations"],
+                                    timing_s={"screen": time.perf_counter() - t0, "polish": 0.0})
     starts = _starts(fitness, rng, n_sample, min_distance_rad)
     paths = [fitness.model.kin.joints_between(i, j) for i, j in fitness.model.pair_modules]
     best_ls: tuple[float, np.ndarray] | None = None
@@ -102,7 +148,7 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
         f = fitness(q)
         iterations += info["iterations"]
         log.append({"least_squares": info["objective"], "fitness": f,
-                    "iterations": info["iterations"], "restart": mutate})
+                    "iterations": info["iterations"], "restart": mutate, "stage": "ipopt"})
         if best_ls is None or info["objective"] < best_ls[0]:
             best_ls = (info["objective"], q)
         consider(q, f)
@@ -143,8 +189,42 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
     return MultistartResult(x=best_q, fun=best_f, nstarts=len(log), screen=log,
                             polish_stages=stages, ipopt_iterations=iterations,
                             success=best_f <= ftol, message=message,
-                            timing_s={"screen": t_screen,
+                            lm_iterations=lm["iterations"], timing_s={"screen": t_screen,
                                       "polish": time.perf_counter() - t0 - t_screen})
+
+
+def _levenberg_stage(fitness: Fitness, seed: int, ftol: float, lm_starts: int,
+                     lm_probe: int, deadline: float | None) -> tuple[dict, list[np.ndarray]]:
+    """Stage 0: LM from uniform starts (stream ``[seed, 3]``) until one meets the task to ftol;
+    no new start after ``deadline`` (``time.perf_counter()`` seconds) but the first.
+
+    Returns ({"q", "f": best point and paper fitness, "log", "iterations"}, zero-residual
+    points whose modules overlap)."""
+    rng = np.random.default_rng([seed, 3])
+    lo, hi = fitness.lower_rad, fitness.upper_rad
+    best_q, best_f, log, colliding, total = None, math.inf, [], [], 0
+    residual_starts = 0
+    for start in range(lm_starts):
+        if deadline is not None and start > 0 and time.perf_counter() > deadline:
+            break
+        q, info = levenberg_marquardt(fitness, lo + (hi - lo) * rng.random(lo.size),
+                                      compiled=fitness.compiled)
+        f = fitness(q)
+        total += info["iterations"]
+        log.append({"least_squares": info["cost"], "fitness": f, "iterations": 0,
+                    "lm_iterations": info["iterations"], "restart": False, "stage": "lm"})
+        if f < best_f:
+            best_q, best_f = q, f
+        if f <= ftol:
+            break
+        if info["cost"] < ZERO_RESIDUAL:
+            if len(colliding) < LM_COLLIDING and fitness.clearances_m(q).min() <= 0:
+                colliding.append(q)
+        else:
+            residual_starts += 1
+            if residual_starts >= lm_probe and not colliding:
+                break
+    return {"q": best_q, "f": best_f, "log": log, "iterations": total}, colliding
 
 
 def redraw_residual_pair(fitness: Fitness, q: np.ndarray, paths: list[np.ndarray],

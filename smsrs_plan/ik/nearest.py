@@ -29,7 +29,7 @@ import time
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import OptimizeResult
+from ..model.result import Result
 
 from ..model.fitness import Fitness, SymbolicModel
 from .nlp import CLEARANCE_MARGIN_M, collision_constraints, normalised_errors, scored_terms
@@ -48,7 +48,7 @@ NEAREST_IPOPT_OPTIONS = {
 }
 
 
-class NearestResult(OptimizeResult):
+class NearestResult(Result):
     """``x`` (joint angles, rad), ``fun`` (paper fitness at x), ``best_fun`` (at q_best),
     ``distance_rad`` = ‖x − q_start‖ and ``best_distance_rad`` = ‖q_best − q_start‖ (rad),
     ``improved`` (x is not q_best), ``equalities`` (how many task equalities were imposed),

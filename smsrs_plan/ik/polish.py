@@ -27,7 +27,7 @@ import time
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import OptimizeResult
+from ..model.result import Result
 
 from ..model.fitness import Fitness, SymbolicModel, pose_weight
 from .nlp import (CONVERGED, Problem, collision_constraints, normalised_errors, run_problem,
@@ -47,7 +47,7 @@ IPOPT_OPTIONS = {
 }
 
 
-class PolishResult(OptimizeResult):
+class PolishResult(Result):
     """``x`` (joint angles, rad), ``fun`` (paper fitness), ``start_fun``, ``stages`` (per stage:
     name, fitness reached, IPOPT status, iterations, seconds), ``time_s``, ``improved``."""
 

@@ -28,7 +28,7 @@ import os
 import time
 
 import numpy as np
-from scipy.optimize import OptimizeResult
+from ..model.result import Result
 
 from ..model.cases import Case, load_case
 from ..model.chain import Chain, load_chain
@@ -46,7 +46,7 @@ CONTACT_TOL_M = 1e-5       # module pairs with a gap below this are in contact
 RESIDUAL_SHARE = 0.01      # pairs carrying at least this share of f_pose are named as residual
 
 
-class IKResult(OptimizeResult):
+class IKResult(Result):
     """The answer of :func:`solve_ik` (attribute access, like ``scipy.optimize.OptimizeResult``).
 
     - ``q_rad``: joint angles, radians, joint-vector order (docs/design.md); ``joint_names``

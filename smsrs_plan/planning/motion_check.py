@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import OptimizeResult
+from ..model.result import Result
 
 from ..model.chain import Chain
 from ..model.kinematics import pair_index, lipschitz_matrix, pair_clearances_m
@@ -27,7 +27,7 @@ from ..model.kinematics import pair_index, lipschitz_matrix, pair_clearances_m
 __all__ = ["MotionCheck", "check_segment", "check_path"]
 
 
-class MotionCheck(OptimizeResult):
+class MotionCheck(Result):
     """Result of a motion check.
 
     - ``certified``: every pair keeps a positive clearance over the whole motion (guaranteed)

@@ -24,7 +24,7 @@ import time
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import OptimizeResult
+from ..model.result import Result
 
 from ..model.chain import Chain
 from ..model.kinematics import kinematics
@@ -43,7 +43,7 @@ PATH_IPOPT_OPTIONS = {
 KNOT_COUNTS = (3, 7, 15, 31)  # tried in turn until a certified path is found
 
 
-class PathResult(OptimizeResult):
+class PathResult(Result):
     """``success``; ``waypoints_rad`` (K, n_joints) from start to goal, certified collision-free
     straight segments between them (None without success); ``check`` (the motion check of the
     whole path); ``knots`` (interior knots of the optimisation that succeeded); ``attempts``

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import OptimizeResult
+from ..model.result import Result
 
 from ..ik.nearest import nearest_solution
 from ..ik.solve import IKResult, default_compiled, result_at, solve_fitness
@@ -41,12 +41,12 @@ class PlanningError(RuntimeError):
     """No plan exists for the given start and goal (the CLI prints the message and exits 3)."""
 
 
-class Endpoint(OptimizeResult):
+class Endpoint(Result):
     """A start or goal as given: ``name`` (what the user typed, or the file stem), ``kind``
     (``state`` or ``case``), ``source`` (the file), ``case`` (for a case) or ``q_rad`` (a state)."""
 
 
-class PlanResult(OptimizeResult):
+class PlanResult(Result):
     """The answer of :func:`plan` (attribute access).
 
     - ``start``, ``goal``: :class:`Endpoint`; ``q_start_rad``, ``q_goal_rad`` (rad)

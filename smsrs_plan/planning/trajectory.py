@@ -14,14 +14,14 @@ from __future__ import annotations
 
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
-from scipy.optimize import OptimizeResult
+from ..model import result as _result  # not "Result": ruckig has one
 
 from ..model.chain import Chain
 
 __all__ = ["TrajectoryResult", "segment", "plan_trajectory"]
 
 
-class TrajectoryResult(OptimizeResult):
+class TrajectoryResult(_result.Result):
     """A sampled joint trajectory through waypoints.
 
     - ``t_s`` (N,): sample times, seconds: ``0, dt, 2·dt, ...`` and the final time

@@ -13,14 +13,14 @@ import math
 from typing import Callable
 
 import numpy as np
-from scipy.optimize import OptimizeResult
+from ..model.result import Result
 
 __all__ = ["BatchFun", "SearchResult", "Recorder", "stop_message", "relative_change", "uniform"]
 
 BatchFun = Callable[[np.ndarray], np.ndarray]
 
 
-class SearchResult(OptimizeResult):
+class SearchResult(Result):
     """``x`` (best point), ``fun`` (its value), ``nfev``, ``nit``, ``history`` (dict of arrays):
 
     - ``best_f``: best fitness so far after each iteration, shape (nit,)

@@ -69,6 +69,7 @@ def test_fast_is_reproducible_and_respects_the_time_budget():
     np.testing.assert_array_equal(a.q_rad, b.q_rad)
     assert a.fitness <= 1e-12
     # case2 cannot reach ftol, so only the budget stops the screening after the first start
+    # of each stage (Levenberg-Marquardt, then IPOPT)
     short = solve_ik("case2", method="fast", seed=0, time_budget_s=1e-9)
-    assert len(short.history["screen"]) == 1
+    assert [s["stage"] for s in short.history["screen"]] == ["lm", "ipopt"]
     assert short.fitness < 1e4 and not short.reached

@@ -1,0 +1,85 @@
+"""Whole-process start-up: `import smsrs_plan`, `smsrs-plan --help`, `smsrs-plan ik case1 --json`
+against the floor `python -c "import casadi"`.
+
+    .venv/bin/python benchmarks/import_time.py [--repeats 15] [--tree /path/to/other/checkout]
+
+Each command runs as a new process (this interpreter, cwd and PYTHONPATH set to the source
+tree, so the tree's ``smsrs_plan`` is the one imported); ``smsrs-plan ...`` runs as the console
+script does (``smsrs_plan.cli.main``). The commands are run in turn, ``--repeats`` rounds, in a
+shuffled order per round, so machine noise hits all; the table gives the median and the minimum
+wall time per command and the median minus the casadi floor. With ``--tree DIR`` the same
+commands also run against DIR (e.g. a checkout before a change), interleaved with this tree, and
+the table has a column for each. Exit codes are checked (``ik case1`` must exit 0).
+"""
+
+import argparse
+import os
+import random
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from machine import describe_machine  # noqa: E402
+
+HERE = Path(__file__).resolve().parents[1]
+CLI = "import sys; from smsrs_plan.cli import main; sys.exit(main(sys.argv[1:]))"
+COMMANDS = {
+    'python -c "import casadi"': ["-c", "import casadi"],
+    'python -c "import smsrs_plan"': ["-c", "import smsrs_plan"],
+    "smsrs-plan --help": ["-c", CLI, "--help"],
+    "smsrs-plan ik case1 --json": ["-c", CLI, "ik", "case1", "--json"],
+}
+FLOOR = 'python -c "import casadi"'
+
+
+def run_once(tree: Path, args: list[str]) -> float:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, *args], cwd=tree, env=env, capture_output=True)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"{tree}: {' '.join(args[-3:])} exited {proc.returncode}: "
+                         f"{proc.stderr.decode()[-400:]}")
+    return wall
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=15)
+    parser.add_argument("--tree", type=Path, default=None,
+                        help="another source tree to measure side by side (the 'before')")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the shuffled order")
+    args = parser.parse_args()
+    trees = {"this tree": HERE} | ({f"{args.tree}": args.tree.resolve()} if args.tree else {})
+    print(f"machine: {describe_machine()}")
+    print(f"python {sys.executable}; {args.repeats} rounds, order shuffled per round")
+    jobs = [(t, c) for t in trees for c in COMMANDS]
+    for tree_name, command in jobs:  # warm the file cache and bytecode once
+        run_once(trees[tree_name], COMMANDS[command])
+    rng = random.Random(args.seed)
+    times: dict = {job: [] for job in jobs}
+    for _ in range(args.repeats):
+        rng.shuffle(jobs)
+        for job in jobs:
+            times[job].append(run_once(trees[job[0]], COMMANDS[job[1]]))
+    names = list(trees)
+    header = f"| command | " + " | ".join(f"{n}: median / min (s) | {n}: median − floor (s)"
+                                            for n in names) + " |"
+    print(header)
+    print("|---|" + "---|---|" * len(names))
+    for command in COMMANDS:
+        cells = []
+        for n in names:
+            t = np.array(times[(n, command)])
+            floor = np.median(times[(n, FLOOR)])
+            cells += [f"{np.median(t):.3f} / {t.min():.3f}", f"{np.median(t) - floor:+.3f}"]
+        print(f"| `{command}` | " + " | ".join(cells) + " |")
+    print(f"machine after: {describe_machine()}")
+
+
+if __name__ == "__main__":
+    main()

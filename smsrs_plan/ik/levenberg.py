@@ -1,0 +1,175 @@
+"""Levenberg–Marquardt on the least-squares task residual, exact Jacobian, compiled: the cheap
+first try of every ``fast`` start.
+
+The residual is the one the IPOPT least-squares stage (:func:`smsrs_plan.ik.polish.least_squares`)
+squares and sums, per task pair ``k`` and only the errors the task kind scores:
+``(p_k − p̂_k)/‖p̂_k‖`` (3 numbers) and ``vec(R_k − R̂_k)/‖R̂_k‖_F`` (9). Its Jacobian comes from
+CasADi's algorithmic differentiation of the one symbolic chain (:mod:`smsrs_plan.model.kinematics`,
+through :class:`~smsrs_plan.model.fitness.SymbolicModel`); the targets are a parameter, so the
+function is built once per chain and task structure, compiled to C when a compiler is there
+(:mod:`smsrs_plan.model.compiled`, cached on disk; ``multistart`` compiles it when the
+fitness is compiled, as ``solve_ik(..., compiled=True)`` asks: a new structure takes 1-2 s to
+compile, the CasADi virtual machine costs ~1.5x per solve) and called through a CasADi buffer (no
+conversion per call).
+
+Why not IPOPT for this step: on a reachable target the least-squares problem has a zero
+residual and a Gauss–Newton step converges quadratically; an IPOPT solve pays its set-up, the
+barrier and the collision constraints (measured: ~10-20 ms a start against ~1 ms here). What
+this stage does *not* do is what IPOPT is kept for: it has no collision constraints and treats
+the joint limits only by projection, so its answer is taken only when it meets the task to
+``ftol`` by the paper fitness, inside the limits and collision-free; every other start goes on to
+IPOPT (:mod:`smsrs_plan.ik.multistart`). ``scipy.optimize.least_squares`` would do the same
+iteration, at a cost of ~0.7 s of import per process and of its per-call Python overhead
+(several times the whole solve here).
+
+The iteration (Madsen, Nielsen & Tingleff, "Methods for non-linear least squares problems",
+2004, sec. 3.2): solve ``(JᵀJ + μI) h = −Jᵀr`` (``μI``, not Marquardt's diagonal scaling: the
+chain is redundant and columns of J can vanish); accept the step when the cost falls; update μ
+from the gain ratio. Joint limits by projection: the step is clipped to the limits, and joints
+at a limit that the step pushes outward are frozen for that step. Near a singular target (a
+stretched chain on the workspace boundary) the damping keeps the steps finite, and the error
+keeps falling geometrically (the Gauss–Newton rate on a rank-deficient residual), so the stage
+keeps iterating while the cost falls by at least ``STALL_RATIO`` per step.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import casadi as ca
+import numpy as np
+
+from ..model.compiled import compile_function
+from ..model.fitness import Fitness, SymbolicModel
+from .nlp import scored_terms
+
+__all__ = ["residual_jacobian", "levenberg_marquardt", "LM_MAX_ITER", "STALL_RATIO"]
+
+LM_MAX_ITER = 400    # evaluations per start: reachable regular targets take 5-40, a singular one (workspace boundary) up to a few hundred
+STALL_RATIO = 0.9    # below 10 % cost decrease over STALL_WINDOW accepted steps: stalled
+STALL_WINDOW = 4
+COST_FLOOR = 1e-30   # rᵀr this low: the paper fitness is ~1e-15, below ftol (1e-14): stop
+
+
+def _residual(model: SymbolicModel) -> ca.SX:
+    use_p, use_R = scored_terms(model.kind)
+    parts = []
+    for k in range(len(model.pair_modules)):
+        if use_p:
+            parts.append(model.p_error[k] / model.position_scale[k])
+        if use_R:
+            parts.append(ca.vec(model.R_relative[k] - model.R_desired[k]) / model.attitude_scale[k])
+    return ca.vertcat(*parts)
+
+
+@functools.lru_cache(maxsize=64)
+def residual_jacobian(model: SymbolicModel, compiled: bool = True) -> ca.Function:
+    """``(q_rad, target) → (r, J)``: the least-squares residual and its exact Jacobian (dense).
+
+    Compiled C when ``compiled`` and a compiler is there (else the CasADi virtual machine)."""
+    r = _residual(model)
+    J = ca.densify(ca.jacobian(r, model.q))
+    name = f"smsrs_lm_{len(model.pair_modules)}_{model.kind}"
+    fun = ca.Function(name, [model.q, model.target], [r, J], ["q_rad", "target"], ["r", "J"])
+    if compiled:
+        return compile_function(fun) or fun
+    return fun
+
+
+class _Evaluator:
+    """Calls a ``(q, target) → (r, J)`` function through its buffer: no conversion per call."""
+
+    def __init__(self, fun: ca.Function, target: np.ndarray):
+        self.n = fun.size1_in(0)
+        self.m = fun.size1_out(0)
+        self.q = np.zeros(self.n)
+        self.target = np.ascontiguousarray(target, dtype=float)
+        self.r = np.zeros(self.m)
+        self.J_T = np.zeros((self.n, self.m))  # CasADi stores column-major: J.T row-major
+        buffer, self.run = fun.buffer()
+        buffer.set_arg(0, memoryview(self.q))
+        buffer.set_arg(1, memoryview(self.target))
+        buffer.set_res(0, memoryview(self.r))
+        buffer.set_res(1, memoryview(self.J_T.reshape(-1)))
+        self.buffer = buffer  # keep alive
+
+    def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self.q[:] = q
+        self.run()
+        return self.r.copy(), self.J_T.T.copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _evaluator(model: SymbolicModel, compiled: bool, target: bytes) -> _Evaluator:
+    return _Evaluator(residual_jacobian(model, compiled), np.frombuffer(target))
+
+
+def evaluator(fitness: Fitness, compiled: bool = True) -> _Evaluator:
+    """The residual/Jacobian evaluator of ``fitness``'s task (cached per model and target)."""
+    return _evaluator(fitness.model, compiled, np.ascontiguousarray(fitness.target, float).tobytes())
+
+
+def levenberg_marquardt(fitness: Fitness, q0_rad: np.ndarray, *, max_iter: int = LM_MAX_ITER,
+                        compiled: bool = True) -> tuple[np.ndarray, dict]:
+    """Levenberg–Marquardt from ``q0_rad`` (clipped to the limits) on the least-squares residual.
+
+    Returns ``(q_rad, info)``: info holds ``cost`` (the least-squares value ``rᵀr`` reached, the
+    objective of :func:`~smsrs_plan.ik.polish.least_squares`), ``iterations`` (residual and
+    Jacobian evaluations) and ``reason`` (``"floor"``, ``"stalled"``, ``"max_iter"``).
+    Deterministic: no random choice.
+    """
+    lo, hi = fitness.lower_rad, fitness.upper_rad
+    ev = evaluator(fitness, compiled)
+    q = np.clip(np.asarray(q0_rad, dtype=float), lo, hi)
+    r, J = ev(q)
+    cost = float(r @ r)
+    n = q.size
+    eye = np.eye(n)
+    A, g = J.T @ J, J.T @ r
+    # μ = λ·rᵀr (Yamashita & Fukushima): the damping vanishes with the residual, faster than
+    # JᵀJ does at a singular target, so Gauss-Newton's rate survives on the workspace boundary
+    lam = 1e-3 * max(float(np.max(np.diag(A))), 1e-12) / max(cost, 1e-300)
+    scale = max(float(np.max(np.diag(A))), 1e-12)
+    nu = 2.0
+    history = [cost]
+    evaluations, reason = 1, "max_iter"
+    for _ in range(max_iter):
+        if cost <= COST_FLOOR:
+            reason = "floor"
+            break
+        mu = lam * cost + 1e-14 * scale
+        h = np.linalg.solve(A + mu * eye, -g)
+        # joints at a limit that the step pushes outward stay there for this step
+        frozen = ((q <= lo) & (h < 0)) | ((q >= hi) & (h > 0))
+        if frozen.any():
+            free = ~frozen
+            h = np.zeros(n)
+            Af = A[np.ix_(free, free)]
+            h[free] = np.linalg.solve(Af + mu * np.eye(Af.shape[0]), -g[free])
+        q_new = np.clip(q + h, lo, hi)
+        step = q_new - q
+        if not np.any(step):
+            reason = "stalled"
+            break
+        r_new, J_new = ev(q_new)
+        evaluations += 1
+        cost_new = float(r_new @ r_new)
+        predicted = -(2.0 * g @ step + step @ A @ step)  # decrease of rᵀr the linear model predicts
+        if cost_new < cost:
+            rho = (cost - cost_new) / predicted if predicted > 0 else 0.0
+            q, r, J, cost = q_new, r_new, J_new, cost_new
+            A, g = J.T @ J, J.T @ r
+            lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+            nu = 2.0
+            history.append(cost)
+            if len(history) > STALL_WINDOW and \
+                    cost > STALL_RATIO * history[-1 - STALL_WINDOW] and cost > COST_FLOOR:
+                reason = "stalled"
+                break
+        else:
+            lam *= nu
+            nu *= 2.0
+            if lam * cost > 1e16 * max(float(np.max(np.diag(A))), 1.0):
+                reason = "stalled"
+                break
+    return q, {"cost": cost, "iterations": evaluations, "reason": reason}
