@@ -70,7 +70,8 @@ def _bench(args: argparse.Namespace) -> int:
     algorithms = parse_algorithms(args.algorithms)
     rows, histories = run_bench(cases, algorithms, runs=args.runs, iterations=args.iterations,
                                 evaluations=args.evaluations, jobs=args.jobs,
-                                first_seed=args.first_seed, progress=progress_to_stderr)
+                                first_seed=args.first_seed, progress=progress_to_stderr,
+                                scheduler=args.scheduler)
     written = write_outputs(args.out, rows, histories)
     if args.plots:
         from .bench.figures import plot_bench
@@ -245,6 +246,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="instead: the same number of fitness evaluations for every run")
     bench.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1,
                        help="worker processes (default: the machine's CPU count)")
+    bench.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run on a Dask distributed cluster: its scheduler's address "
+                            "(tcp://host:8786) or scheduler file; --jobs is then ignored "
+                            "(needs pip install 'smsrs-plan[cluster]')")
     bench.add_argument("--out", default="out/bench", help="output folder (default out/bench)")
     bench.add_argument("--no-plots", dest="plots", action="store_false",
                        help="skip the PNG figures")

@@ -92,20 +92,21 @@ def _run_one(task: tuple) -> tuple[dict, dict | None]:
            "global_time_s": f"{t['global']:.4f}", "polish_time_s": f"{t['polish']:.4f}",
            "q_deg": " ".join(repr(float(v)) for v in np.degrees(res.q_rad))}
     history = None
-    if res.history is not None:
+    if res.history is not None and "best_f" in res.history:  # "fast" keeps its screen log
         history = {k: np.asarray(res.history[k]) for k in ("best_f", "nfev", "algorithm")}
     return row, history
 
 
 def run_bench(cases: Iterable[str], algorithms: Iterable[str], *, runs: int = 10,
               iterations: int = 1000, evaluations: int | None = None, jobs: int = 2,
-              first_seed: int = 0,
-              progress: Callable[[str], None] | None = None) -> tuple[list[dict], dict]:
+              first_seed: int = 0, progress: Callable[[str], None] | None = None,
+              scheduler: str | None = None) -> tuple[list[dict], dict]:
     """Run every (case, algorithm, seed) with seeds ``first_seed .. first_seed + runs − 1``.
 
     Returns the CSV rows (sorted by case, algorithm order, seed) and the histories
     ``{(case, algorithm, seed): {"best_f", "nfev", "algorithm"}}`` (global methods only).
-    ``progress`` receives one line per finished run.
+    ``progress`` receives one line per finished run. ``scheduler``: the address of a Dask
+    scheduler (:mod:`.cluster`); the runs go there instead of a local pool of ``jobs``.
     """
     cases, algorithms = list(cases), list(algorithms)
     tasks = [(c, a, s, iterations, evaluations) for c in cases for a in algorithms
@@ -122,7 +123,11 @@ def run_bench(cases: Iterable[str], algorithms: Iterable[str], *, runs: int = 10
                      f"f = {float(row['best_fitness']):.3e}, {row['evaluations']} evaluations, "
                      f"{float(row['wall_time_s']):.2f} s (elapsed {time.perf_counter() - t0:.0f} s)")
 
-    if jobs <= 1:
+    if scheduler is not None:
+        from .cluster import map_on_cluster
+        for i, (row, history) in enumerate(map_on_cluster(_run_one, tasks, scheduler), 1):
+            done(i, row, history)
+    elif jobs <= 1:
         for i, task in enumerate(tasks, 1):
             done(i, *_run_one(task))
     else:
