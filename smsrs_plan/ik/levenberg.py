@@ -3,7 +3,12 @@ first try of every ``fast`` start.
 
 The residual is the one the IPOPT least-squares stage (:func:`smsrs_plan.ik.polish.least_squares`)
 squares and sums, per task pair ``k`` and only the errors the task kind scores:
-``(p_k − p̂_k)/‖p̂_k‖`` (3 numbers) and ``vec(R_k − R̂_k)/‖R̂_k‖_F`` (9). Its Jacobian comes from
+``(p_k − p̂_k)/‖p̂_k‖`` (3 numbers) and ``vec(R_k − R̂_k)/‖R̂_k‖_F`` (9), followed by one
+collision row per module pair the joints can move, ``max(0, r_i + r_j + LM_CLEARANCE_M − ‖p_i − p_j‖)``
+(metres; zero once the pair has that gap): on a reachable target the zero-residual answer is
+then collision-free by construction (measured: without these rows one a4-b4 pose target in
+ten needed several starts, up to 16, because the task was met with overlapping modules). Its
+Jacobian comes from
 CasADi's algorithmic differentiation of the one symbolic chain (:mod:`smsrs_plan.model.kinematics`,
 through :class:`~smsrs_plan.model.fitness.SymbolicModel`); the targets are a parameter, so the
 function is built once per chain and task structure, compiled to C when a compiler is there
@@ -15,8 +20,8 @@ conversion per call).
 Why not IPOPT for this step: on a reachable target the least-squares problem has a zero
 residual and a Gauss–Newton step converges quadratically; an IPOPT solve pays its set-up, the
 barrier and the collision constraints (measured: ~10-20 ms a start against ~1 ms here). What
-this stage does *not* do is what IPOPT is kept for: it has no collision constraints and treats
-the joint limits only by projection, so its answer is taken only when it meets the task to
+this stage does *not* do is what IPOPT is kept for: its collisions are penalties, not
+constraints, and it treats the joint limits only by projection, so its answer is taken only when it meets the task to
 ``ftol`` by the paper fitness, inside the limits and collision-free; every other start goes on to
 IPOPT (:mod:`smsrs_plan.ik.multistart`). ``scipy.optimize.least_squares`` would do the same
 iteration, at a cost of ~0.7 s of import per process and of its per-call Python overhead
@@ -43,15 +48,18 @@ from ..model.compiled import compile_function
 from ..model.fitness import Fitness, SymbolicModel
 from .nlp import scored_terms
 
-__all__ = ["residual_jacobian", "levenberg_marquardt", "LM_MAX_ITER", "STALL_RATIO"]
+__all__ = ["residual_jacobian", "task_rows", "levenberg_marquardt", "LM_MAX_ITER", "STALL_RATIO",
+           "LM_CLEARANCE_M"]
 
 LM_MAX_ITER = 400    # evaluations per start: reachable regular targets take 5-40, a singular one (workspace boundary) up to a few hundred
 STALL_RATIO = 0.9    # below 10 % cost decrease over STALL_WINDOW accepted steps: stalled
 STALL_WINDOW = 4
+LM_CLEARANCE_M = 1e-3  # the collision rows push every moving pair to at least this gap
 COST_FLOOR = 1e-30   # rᵀr this low: the paper fitness is ~1e-15, below ftol (1e-14): stop
 
 
-def _residual(model: SymbolicModel) -> ca.SX:
+def _residual(model: SymbolicModel) -> tuple[ca.SX, int]:
+    """(residual, number of task rows): task rows first, then one collision row per moving pair."""
     use_p, use_R = scored_terms(model.kind)
     parts = []
     for k in range(len(model.pair_modules)):
@@ -59,21 +67,33 @@ def _residual(model: SymbolicModel) -> ca.SX:
             parts.append(model.p_error[k] / model.position_scale[k])
         if use_R:
             parts.append(ca.vec(model.R_relative[k] - model.R_desired[k]) / model.attitude_scale[k])
-    return ca.vertcat(*parts)
+    task = ca.vertcat(*parts)
+    keep = model.kin.moving.tolist()
+    if not keep:
+        return task, task.numel()
+    distance = ca.sqrt(model.sq_distance[keep])
+    hinge = ca.fmax(0, model.min_distance[keep] + LM_CLEARANCE_M - distance)
+    return ca.vertcat(task, hinge), task.numel()
 
 
 @functools.lru_cache(maxsize=64)
 def residual_jacobian(model: SymbolicModel, compiled: bool = True) -> ca.Function:
-    """``(q_rad, target) → (r, J)``: the least-squares residual and its exact Jacobian (dense).
+    """``(q_rad, target) → (r, J)``: the residual and its exact Jacobian (dense); the first
+    :func:`task_rows` rows are the task's, the others the collision hinges (m).
 
     Compiled C when ``compiled`` and a compiler is there (else the CasADi virtual machine)."""
-    r = _residual(model)
+    r, _ = _residual(model)
     J = ca.densify(ca.jacobian(r, model.q))
     name = f"smsrs_lm_{len(model.pair_modules)}_{model.kind}"
     fun = ca.Function(name, [model.q, model.target], [r, J], ["q_rad", "target"], ["r", "J"])
     if compiled:
         return compile_function(fun) or fun
     return fun
+
+
+def task_rows(model: SymbolicModel) -> int:
+    """How many rows of :func:`residual_jacobian`'s residual are task errors."""
+    return _residual(model)[1]
 
 
 class _Evaluator:

@@ -7,7 +7,7 @@ import pytest
 
 from smsrs_plan import load_case, load_chain, make_case, module_poses, solve_ik
 from smsrs_plan.cli import main
-from smsrs_plan.ik.levenberg import levenberg_marquardt, residual_jacobian
+from smsrs_plan.ik.levenberg import LM_CLEARANCE_M, levenberg_marquardt, residual_jacobian, task_rows
 from smsrs_plan.ik.polish import least_squares
 from smsrs_plan.model.fitness import build_fitness
 
@@ -20,15 +20,21 @@ def test_residual_is_the_least_squares_objective_and_jacobian_is_exact(load_quie
     q = fit.lower_rad + (fit.upper_rad - fit.lower_rad) * rng.random(fit.n_joints)
     fun = residual_jacobian(fit.model, False)
     r, J = (np.array(v) for v in fun(q, fit.target))
-    # rᵀr is what the IPOPT least-squares stage minimises: same value at its start point
+    # the task rows' rᵀr is what the IPOPT least-squares stage minimises, at its start point too
+    n = task_rows(fit.model)
     _, info = least_squares(fit, q, ipopt_options={"max_iter": 0})
-    assert float(r.ravel() @ r.ravel()) == pytest.approx(info["objective"], rel=1e-12)
+    assert float(r[:n].ravel() @ r[:n].ravel()) == pytest.approx(info["objective"], rel=1e-12)
+    # the other rows: the gap each moving pair lacks to LM_CLEARANCE_M, zero when it has it
+    gaps = fit.clearances_m(q)[fit.model.kin.moving]
+    np.testing.assert_allclose(r[n:].ravel(), np.maximum(0, LM_CLEARANCE_M - gaps), atol=1e-12)
     step = 1e-6
+    q = np.radians(np.linspace(-80, 80, fit.n_joints))  # away from the hinges' kinks
     for k in (0, 7, 23):
         dq = np.zeros(fit.n_joints)
         dq[k] = step
         numeric = (np.array(fun(q + dq, fit.target)[0]) - np.array(fun(q - dq, fit.target)[0])) / (2 * step)
-        assert np.allclose(J[:, k:k + 1], numeric, atol=1e-8)
+        J = np.array(fun(q, fit.target)[1])
+        assert np.allclose(J[:, k:k + 1], numeric, atol=1e-7)
 
 
 def test_reaches_a_random_reachable_pose_to_machine_precision(chain):
