@@ -2,7 +2,7 @@
 
     .venv/bin/pip install -e ".[peers]"      # drake, pin (pinocchio); optional
     .venv/bin/python benchmarks/peers.py [--n 200] [--seed 0] [--sets a4-b4,base-a4-b4]
-        [--starts 10] [--compiled] [--json out/peers.json]
+        [--starts 10] [--solvers fast,fast-compiled,...] [--json out/peers.json]
 
 Targets: per set, ``--n`` uniform configurations inside the joint limits kept when collision-free
 (as benchmarks/random_targets.py makes them); the poses of the set's modules there become the
@@ -14,7 +14,8 @@ targets), called one after the other per target in a shuffled order (seeded), so
 of a shared machine hits all of them alike; each times its own solve, from the target poses to
 joint angles, including building its problem:
 
-- ``fast``: ``solve_ik(make_case(...), method="fast", seed=i)`` (``--compiled``: compiled C);
+- ``fast``: ``solve_ik(make_case(...), method="fast", seed=i)``, the default (CasADi VM);
+  ``fast-compiled``: the same with ``compiled=True`` (compiled C, built in the warm-up);
 - ``drake-snopt-costs``: Drake ``InverseKinematics``, SNOPT, relative position and orientation
   as costs (``AddPositionCost``, ``AddOrientationCost``) and the minimum-distance constraint
   (``AddMinimumDistanceLowerBoundConstraint``, sphere geometry of every module);
@@ -30,8 +31,9 @@ independently of the solver: by the project's paper fitness (``model.fitness``) 
 plain-numpy forward kinematics of the chain written for this script (modified D-H, Eq. 3)
 computing the same fitness, the joint limits and every module pair's sphere clearance. An answer
 succeeds at a tolerance when both fitness values are at most it, it is inside the limits and
-collision-free. Prints per set and solver: success at 1e-6 and 1e-10, median / p90 / p99 time,
-and the ratio of each peer's median and p99 to fast's. A peer that cannot be imported is
+collision-free. Prints per set and solver: success at 1e-6 and 1e-10, median / p90 / p99 wall
+time, median / p99 CPU time of the solver's process (steadier on a shared machine), and the
+ratio of each solver's median and p99 to fast's, for both. A peer that cannot be imported is
 reported as such and the rest run.
 """
 
@@ -124,15 +126,21 @@ def make_targets(chain, modules, n, seed):
 
 class FastSolver:
     name = "fast"
+    compiled = False
 
     def __init__(self, chain, options):
-        self.chain, self.compiled = chain, options.get("compiled", False)
+        self.chain = chain
 
     def solve(self, target, seed):
         from smsrs_plan import make_case, solve_ik
         case = make_case(target["targets"], "pose", chain=self.chain)
         res = solve_ik(case, self.chain, method="fast", seed=seed, compiled=self.compiled)
         return res.q_rad, 1
+
+
+class FastCompiled(FastSolver):
+    name = "fast-compiled"
+    compiled = True  # the LM residual/Jacobian as compiled C (built in the warm-up, cached)
 
 
 class _DrakeBase:
@@ -318,7 +326,7 @@ class PinocchioDLS:
         return q, start
 
 
-SOLVERS = {"fast": FastSolver, "drake-snopt-costs": DrakeCosts,
+SOLVERS = {"fast": FastSolver, "fast-compiled": FastCompiled, "drake-snopt-costs": DrakeCosts,
            "drake-snopt-constraints": DrakeConstraints, "pinocchio-dls": PinocchioDLS}
 
 
@@ -336,9 +344,9 @@ def _worker(name, options, conn):
         if msg is None:
             return
         target, seed = msg
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         q, starts = solver.solve(target, seed)
-        conn.send((time.perf_counter() - t0, np.asarray(q, float), starts))
+        conn.send((time.perf_counter() - t0, time.process_time() - c0, np.asarray(q, float), starts))
 
 
 def percentile(t, p):
@@ -352,7 +360,6 @@ def main() -> None:
     parser.add_argument("--sets", default=",".join(SETS))
     parser.add_argument("--solvers", default=",".join(SOLVERS))
     parser.add_argument("--starts", type=int, default=10, help="peers' restarts at most")
-    parser.add_argument("--compiled", action="store_true", help="fast with compiled C")
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
     warnings.simplefilter("ignore")
@@ -362,7 +369,7 @@ def main() -> None:
 
     chain = load_chain()
     print(f"machine: {describe_machine()}")
-    options = {"starts": args.starts, "compiled": args.compiled}
+    options = {"starts": args.starts}
     ctx = mp.get_context("spawn")
     workers = {}
     for name in args.solvers.split(","):
@@ -391,34 +398,39 @@ def main() -> None:
             rng.shuffle(order)
             for name in order:
                 workers[name][1].send((target, args.seed + i))
-                wall, q, starts = workers[name][1].recv()
+                wall, cpu, q, starts = workers[name][1].recv()
                 if i == 0:
                     continue  # warm-up: every solver builds what it caches on this one
                 case = make_case(target["targets"], "pose", chain=chain)
                 fitness = build_fitness(case, chain, compiled=False)
                 check = numpy_check(chain, target["pairs"], "pose", q)
-                rows[name].append({"wall_s": wall, "starts": int(starts), "fitness": fitness(q),
+                rows[name].append({"wall_s": wall, "cpu_s": cpu, "starts": int(starts), "fitness": fitness(q),
                                    **check})
         print(f"\nset {set_name} (pose of {', '.join(f'{a}->{b}' for a, b, _ in targets[0]['pairs'])}),"
               f" {args.n} targets, seed {args.seed}")
-        print("| solver | success 1e-6 | success 1e-10 | median (ms) | p90 (ms) | p99 (ms) "
-              "| median / fast | p99 / fast | worst fitness | starts (mean) |")
-        print("|---|---|---|---|---|---|---|---|---|---|")
+        print("| solver | success 1e-6 | success 1e-10 | wall median / p90 / p99 (ms) "
+              "| CPU median / p99 (ms) | wall median, p99 / fast | CPU median, p99 / fast "
+              "| worst fitness | starts (mean) |")
+        print("|---|---|---|---|---|---|---|---|---|")
         summary = {}
         for name, rs in rows.items():
             t = np.array([r["wall_s"] for r in rs])
+            c = np.array([r["cpu_s"] for r in rs])
             ok = {tol: sum(max(r["fitness"], r["fitness_numpy"]) <= tol and r["min_clearance_m"] > 0
                            and r["within_limits"] for r in rs) for tol in TOLS}
             summary[name] = {"median_ms": percentile(t, 50), "p90_ms": percentile(t, 90),
-                             "p99_ms": percentile(t, 99), "success": {str(k): v for k, v in ok.items()},
+                             "p99_ms": percentile(t, 99), "cpu_median_ms": percentile(c, 50),
+                             "cpu_p99_ms": percentile(c, 99), "success": {str(k): v for k, v in ok.items()},
                              "worst_fitness": max(max(r["fitness"], r["fitness_numpy"]) for r in rs),
                              "starts_mean": float(np.mean([r["starts"] for r in rs]))}
         base = summary.get("fast")
         for name, s in summary.items():
-            ratio = (f"{s['median_ms'] / base['median_ms']:.2f} | {s['p99_ms'] / base['p99_ms']:.2f}"
-                     if base else "- | -")
+            ratio = (f"{s['median_ms'] / base['median_ms']:.2f}, {s['p99_ms'] / base['p99_ms']:.2f} | "
+                     f"{s['cpu_median_ms'] / base['cpu_median_ms']:.2f}, "
+                     f"{s['cpu_p99_ms'] / base['cpu_p99_ms']:.2f}" if base else "- | -")
             print(f"| {name} | {s['success']['1e-06']}/{args.n} | {s['success']['1e-10']}/{args.n} "
-                  f"| {s['median_ms']:.1f} | {s['p90_ms']:.1f} | {s['p99_ms']:.1f} | {ratio} "
+                  f"| {s['median_ms']:.1f} / {s['p90_ms']:.1f} / {s['p99_ms']:.1f} "
+                  f"| {s['cpu_median_ms']:.1f} / {s['cpu_p99_ms']:.1f} | {ratio} "
                   f"| {s['worst_fitness']:.1e} | {s['starts_mean']:.2f} |")
         report["sets"][set_name] = {"summary": summary, "rows": rows}
     for proc, conn in workers.values():

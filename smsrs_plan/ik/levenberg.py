@@ -5,10 +5,11 @@ The residual is the one the IPOPT least-squares stage (:func:`smsrs_plan.ik.poli
 squares and sums, per task pair ``k`` and only the errors the task kind scores:
 ``(p_k − p̂_k)/‖p̂_k‖`` (3 numbers) and ``vec(R_k − R̂_k)/‖R̂_k‖_F`` (9), followed by one
 collision row per module pair the joints can move, ``max(0, r_i + r_j + LM_CLEARANCE_M − ‖p_i − p_j‖)``
-(metres; zero once the pair has that gap): on a reachable target the zero-residual answer is
-then collision-free by construction (measured: without these rows one a4-b4 pose target in
-ten needed several starts, up to 16, because the task was met with overlapping modules). Its
-Jacobian comes from
+(metres; zero once the pair has that gap): the zero-residual answer is then collision-free by
+construction (measured: without these rows one a4-b4 pose target in ten needed several
+starts, up to 16, because the task was met with overlapping modules). Each start runs first on
+the task rows alone (a VM step costs about half); only an answer that meets the task with
+overlapping modules goes on from there with the collision rows. Its Jacobian comes from
 CasADi's algorithmic differentiation of the one symbolic chain (:mod:`smsrs_plan.model.kinematics`,
 through :class:`~smsrs_plan.model.fitness.SymbolicModel`); the targets are a parameter, so the
 function is built once per chain and task structure, compiled to C when a compiler is there
@@ -34,7 +35,8 @@ from the gain ratio. Joint limits by projection: the step is clipped to the limi
 at a limit that the step pushes outward are frozen for that step. Near a singular target (a
 stretched chain on the workspace boundary) the damping keeps the steps finite, and the error
 keeps falling geometrically (the Gauss–Newton rate on a rank-deficient residual), so the stage
-keeps iterating while the cost falls by at least ``STALL_RATIO`` per step.
+keeps iterating while the cost falls to ``STALL_RATIO`` of what it was ``STALL_WINDOW`` accepted
+steps before.
 """
 
 from __future__ import annotations
@@ -52,14 +54,15 @@ __all__ = ["residual_jacobian", "task_rows", "levenberg_marquardt", "LM_MAX_ITER
            "LM_CLEARANCE_M"]
 
 LM_MAX_ITER = 400    # evaluations per start: reachable regular targets take 5-40, a singular one (workspace boundary) up to a few hundred
-STALL_RATIO = 0.9    # below 10 % cost decrease over STALL_WINDOW accepted steps: stalled
+STALL_RATIO = 0.5    # less than half the cost gone over STALL_WINDOW accepted steps: stalled
 STALL_WINDOW = 4
 LM_CLEARANCE_M = 1e-3  # the collision rows push every moving pair to at least this gap
 COST_FLOOR = 1e-30   # rᵀr this low: the paper fitness is ~1e-15, below ftol (1e-14): stop
 
 
-def _residual(model: SymbolicModel) -> tuple[ca.SX, int]:
-    """(residual, number of task rows): task rows first, then one collision row per moving pair."""
+def _residual(model: SymbolicModel, collisions: bool = True) -> tuple[ca.SX, int]:
+    """(residual, number of task rows): task rows first, then (``collisions``) one collision
+    row per moving pair."""
     use_p, use_R = scored_terms(model.kind)
     parts = []
     for k in range(len(model.pair_modules)):
@@ -69,7 +72,7 @@ def _residual(model: SymbolicModel) -> tuple[ca.SX, int]:
             parts.append(ca.vec(model.R_relative[k] - model.R_desired[k]) / model.attitude_scale[k])
     task = ca.vertcat(*parts)
     keep = model.kin.moving.tolist()
-    if not keep:
+    if not keep or not collisions:
         return task, task.numel()
     distance = ca.sqrt(model.sq_distance[keep])
     hinge = ca.fmax(0, model.min_distance[keep] + LM_CLEARANCE_M - distance)
@@ -77,14 +80,15 @@ def _residual(model: SymbolicModel) -> tuple[ca.SX, int]:
 
 
 @functools.lru_cache(maxsize=64)
-def residual_jacobian(model: SymbolicModel, compiled: bool = True) -> ca.Function:
+def residual_jacobian(model: SymbolicModel, compiled: bool = True,
+                      collisions: bool = True) -> ca.Function:
     """``(q_rad, target) → (r, J)``: the residual and its exact Jacobian (dense); the first
     :func:`task_rows` rows are the task's, the others the collision hinges (m).
 
     Compiled C when ``compiled`` and a compiler is there (else the CasADi virtual machine)."""
-    r, _ = _residual(model)
+    r, _ = _residual(model, collisions)
     J = ca.densify(ca.jacobian(r, model.q))
-    name = f"smsrs_lm_{len(model.pair_modules)}_{model.kind}"
+    name = f"smsrs_lm_{len(model.pair_modules)}_{model.kind}{'_collisions' if collisions else ''}"
     fun = ca.Function(name, [model.q, model.target], [r, J], ["q_rad", "target"], ["r", "J"])
     if compiled:
         return compile_function(fun) or fun
@@ -120,18 +124,20 @@ class _Evaluator:
 
 
 @functools.lru_cache(maxsize=64)
-def _evaluator(model: SymbolicModel, compiled: bool, target: bytes) -> _Evaluator:
-    return _Evaluator(residual_jacobian(model, compiled), np.frombuffer(target))
+def _evaluator(model: SymbolicModel, compiled: bool, collisions: bool, target: bytes) -> _Evaluator:
+    return _Evaluator(residual_jacobian(model, compiled, collisions), np.frombuffer(target))
 
 
-def evaluator(fitness: Fitness, compiled: bool = True) -> _Evaluator:
+def evaluator(fitness: Fitness, compiled: bool = True, collisions: bool = True) -> _Evaluator:
     """The residual/Jacobian evaluator of ``fitness``'s task (cached per model and target)."""
-    return _evaluator(fitness.model, compiled, np.ascontiguousarray(fitness.target, float).tobytes())
+    return _evaluator(fitness.model, compiled, collisions,
+                      np.ascontiguousarray(fitness.target, float).tobytes())
 
 
 def levenberg_marquardt(fitness: Fitness, q0_rad: np.ndarray, *, max_iter: int = LM_MAX_ITER,
-                        compiled: bool = True) -> tuple[np.ndarray, dict]:
-    """Levenberg–Marquardt from ``q0_rad`` (clipped to the limits) on the least-squares residual.
+                        compiled: bool = True, collisions: bool = True) -> tuple[np.ndarray, dict]:
+    """Levenberg–Marquardt from ``q0_rad`` (clipped to the limits) on the least-squares residual
+    (``collisions=False``: the task rows alone, ~2x cheaper per step).
 
     Returns ``(q_rad, info)``: info holds ``cost`` (the least-squares value ``rᵀr`` reached, the
     objective of :func:`~smsrs_plan.ik.polish.least_squares`), ``iterations`` (residual and
@@ -139,7 +145,7 @@ def levenberg_marquardt(fitness: Fitness, q0_rad: np.ndarray, *, max_iter: int =
     Deterministic: no random choice.
     """
     lo, hi = fitness.lower_rad, fitness.upper_rad
-    ev = evaluator(fitness, compiled)
+    ev = evaluator(fitness, compiled, collisions)
     q = np.clip(np.asarray(q0_rad, dtype=float), lo, hi)
     r, J = ev(q)
     cost = float(r @ r)

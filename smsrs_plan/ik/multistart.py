@@ -2,7 +2,8 @@
 least-squares IPOPT and polish only the best.
 
 Stage 0 (:mod:`smsrs_plan.ik.levenberg`): compiled Levenberg–Marquardt on the exact Jacobian
-from up to ``lm_starts`` uniform starts (their own seeded stream). The first answer that meets
+from up to ``lm_starts`` starts: the best by the paper fitness of ``LM_POOL`` uniform points
+(their own seeded stream), each more than ``min_distance_rad`` from the ones used before. The first answer that meets
 the task to ``ftol`` by the paper fitness (so inside the limits and collision-free) is the
 result: on a reachable target that is the whole solve. A zero-residual answer whose modules
 overlap is handed to the IPOPT least-squares stage (collision constraints) as a start.
@@ -68,6 +69,9 @@ ZERO_RESIDUAL = 1e-12  # a least-squares value below this: the task is met there
 LM_STARTS = 16  # stage 0: Levenberg-Marquardt starts at most
 LM_PROBE = 8    # stage 0 ends after this many starts with a residual and none met the task
                 # (measured: 4 in a row missed a reachable 3-module pose target, 1 of 40)
+LM_POOL = 128   # stage 0 starts: the best (paper fitness) of this many uniform points, diverse
+                # (measured on 80 + 80 peers.py targets: mean LM evaluations 14.3 -> 8.2 (a4-b4),
+                # 30.3 -> 21.0 (base-a4-b4); the most starts any target needed 9 -> 6)
 LM_COLLIDING = 2  # zero-residual but overlapping LM answers handed to IPOPT, at most
 
 
@@ -108,7 +112,8 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
             best_q, best_f = q, f
 
     lm, colliding = _levenberg_stage(fitness, seed, ftol, lm_starts, lm_probe,
-                                     None if time_budget_s is None else t0 + time_budget_s)
+                                     None if time_budget_s is None else t0 + time_budget_s,
+                                     min_distance_rad)
     log.extend(lm["log"])
     consider(lm["q"], lm["f"])
     if best_f <= ftol:
@@ -194,23 +199,30 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
 
 
 def _levenberg_stage(fitness: Fitness, seed: int, ftol: float, lm_starts: int,
-                     lm_probe: int, deadline: float | None) -> tuple[dict, list[np.ndarray]]:
-    """Stage 0: LM from uniform starts (stream ``[seed, 3]``) until one meets the task to ftol;
+                     lm_probe: int, deadline: float | None,
+                     min_distance_rad: float) -> tuple[dict, list[np.ndarray]]:
+    """Stage 0: LM from the best diverse of LM_POOL uniform points (stream ``[seed, 3]``)
+    until one meets the task to ftol;
     no new start after ``deadline`` (``time.perf_counter()`` seconds) but the first.
 
     Returns ({"q", "f": best point and paper fitness, "log", "iterations"}, zero-residual
     points whose modules overlap)."""
     rng = np.random.default_rng([seed, 3])
-    lo, hi = fitness.lower_rad, fitness.upper_rad
     best_q, best_f, log, colliding, total = None, math.inf, [], [], 0
     residual_starts = 0
+    starts = _starts(fitness, rng, LM_POOL, min_distance_rad, uniform_every=False)
     for start in range(lm_starts):
         if deadline is not None and start > 0 and time.perf_counter() > deadline:
             break
-        q, info = levenberg_marquardt(fitness, lo + (hi - lo) * rng.random(lo.size),
-                                      compiled=fitness.compiled)
+        x0 = next(starts)
+        q, info = levenberg_marquardt(fitness, x0, compiled=fitness.compiled, collisions=False)
         f = fitness(q)
         total += info["iterations"]
+        if info["cost"] < ZERO_RESIDUAL and f > ftol:  # met with overlapping modules: push apart
+            q, more = levenberg_marquardt(fitness, q, compiled=fitness.compiled, collisions=True)
+            f = fitness(q)
+            total += more["iterations"]
+            info = {**more, "iterations": info["iterations"] + more["iterations"]}
         log.append({"least_squares": info["cost"], "fitness": f, "iterations": 0,
                     "lm_iterations": info["iterations"], "restart": False, "stage": "lm"})
         if f < best_f:
@@ -239,8 +251,10 @@ def redraw_residual_pair(fitness: Fitness, q: np.ndarray, paths: list[np.ndarray
     return x
 
 
-def _starts(fitness: Fitness, rng: np.random.Generator, n_sample: int, min_distance_rad: float):
-    """Start points: the best diverse of ``n_sample`` uniform points, alternating with uniform."""
+def _starts(fitness: Fitness, rng: np.random.Generator, n_sample: int, min_distance_rad: float,
+            uniform_every: bool = True):
+    """Start points: the best diverse of ``n_sample`` uniform points, alternating with uniform
+    ones (``uniform_every``; else uniform only once the diverse ones are used up)."""
     lo, hi = fitness.lower_rad, fitness.upper_rad
     pool = lo + (hi - lo) * rng.random((n_sample, lo.size))
     order = iter(np.argsort(fitness.batch(pool), kind="stable")) if n_sample else iter(())
@@ -251,7 +265,11 @@ def _starts(fitness: Fitness, rng: np.random.Generator, n_sample: int, min_dista
                 used.append(pool[i])
                 yield pool[i]
                 break
-        yield lo + (hi - lo) * rng.random(lo.size)
+        else:
+            yield lo + (hi - lo) * rng.random(lo.size)
+            continue
+        if uniform_every:
+            yield lo + (hi - lo) * rng.random(lo.size)
 
 
 def _distinct_basins(screened: list[tuple[float, np.ndarray]], count: int,
