@@ -6,7 +6,9 @@ against the floor `python -c "import casadi"`.
 Each command runs as a new process (this interpreter, cwd and PYTHONPATH set to the source
 tree, so the tree's ``smsrs_plan`` is the one imported); ``smsrs-plan ...`` runs as the console
 script does (``smsrs_plan.cli.main``). The commands are run in turn, ``--repeats`` rounds, in a
-shuffled order per round, so machine noise hits all; the table gives the median and the minimum
+shuffled order per round, so machine noise hits all; bytecode goes to one temporary folder
+(``PYTHONPYCACHEPREFIX``, filled in a warm-up round), so no tree is written to and no measured
+run compiles. The table gives the median and the minimum
 wall time per command and the median minus the casadi floor. With ``--tree DIR`` the same
 commands also run against DIR (e.g. a checkout before a change), interleaved with this tree, and
 the table has a column for each. Exit codes are checked (``ik case1`` must exit 0).
@@ -17,6 +19,7 @@ import os
 import random
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -36,8 +39,8 @@ COMMANDS = {
 FLOOR = 'python -c "import casadi"'
 
 
-def run_once(tree: Path, args: list[str]) -> float:
-    env = {**os.environ, "PYTHONPATH": str(tree)}
+def run_once(tree: Path, args: list[str], pycache: str) -> float:
+    env = {**os.environ, "PYTHONPATH": str(tree), "PYTHONPYCACHEPREFIX": pycache}
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, *args], cwd=tree, env=env, capture_output=True)
     wall = time.perf_counter() - t0
@@ -58,14 +61,17 @@ def main() -> None:
     print(f"machine: {describe_machine()}")
     print(f"python {sys.executable}; {args.repeats} rounds, order shuffled per round")
     jobs = [(t, c) for t in trees for c in COMMANDS]
-    for tree_name, command in jobs:  # warm the file cache and bytecode once
-        run_once(trees[tree_name], COMMANDS[command])
+    # bytecode of every tree in one folder outside them (a tree may be read-only; none is
+    # written to), compiled in this warm-up round, so no measured run compiles
+    pycache = tempfile.mkdtemp(prefix="smsrs-import-time-")
+    for tree_name, command in jobs:
+        run_once(trees[tree_name], COMMANDS[command], pycache)
     rng = random.Random(args.seed)
     times: dict = {job: [] for job in jobs}
     for _ in range(args.repeats):
         rng.shuffle(jobs)
         for job in jobs:
-            times[job].append(run_once(trees[job[0]], COMMANDS[job[1]]))
+            times[job].append(run_once(trees[job[0]], COMMANDS[job[1]], pycache))
     names = list(trees)
     header = f"| command | " + " | ".join(f"{n}: median / min (s) | {n}: median − floor (s)"
                                             for n in names) + " |"

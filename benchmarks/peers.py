@@ -212,7 +212,9 @@ class _DrakeBase:
             prog = ik.prog()
             q0 = self.lo + (self.hi - self.lo) * rng.random(self.lo.size)
             result = self.solver.Solve(prog, q0, options)
-            q = result.GetSolution(ik.q())
+            # SNOPT may leave a joint a hair (beyond 1e-9 rad) outside its limits: clipped, as
+            # the project clips its own IPOPT answers
+            q = np.clip(result.GetSolution(ik.q()), self.lo, self.hi)
             if result.is_success() and self.own_check(target, q):
                 break
         return q, start

@@ -92,14 +92,14 @@ def run(chain, n, seed, method, unreachable):
     rows = []
     for i in range(n):
         case, q_true = make_target(chain, rng, i, unreachable)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = solve_ik(case, chain, method=method, seed=seed + i)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         ok = bool(res.fitness <= SUCCESS_TOL and res.collision_free)
         rows.append({"case": case.name, "kind": case.error,
                      "modules": [t.module for t in case.targets], "fitness": res.fitness,
                      "reached": res.reached, "collision_free": res.collision_free,
-                     "success": ok, "wall_s": wall, "evaluations": int(res.evaluations),
+                     "success": ok, "wall_s": wall, "cpu_s": cpu, "evaluations": int(res.evaluations),
                      "ipopt_iterations": int(res.ipopt_iterations),
                      "residual_pairs": [f"{p['from']}->{p['to']}" for p in res.residual_pairs]})
     return rows
@@ -107,6 +107,7 @@ def run(chain, n, seed, method, unreachable):
 
 def summary(rows, label):
     t = np.array([r["wall_s"] for r in rows])
+    c = np.array([r["cpu_s"] for r in rows])
     it = np.array([r["ipopt_iterations"] for r in rows])
     ev = np.array([r["evaluations"] for r in rows])
     ok = sum(r["success"] for r in rows)
@@ -116,11 +117,15 @@ def summary(rows, label):
     print(f"  wall time per target: median {np.median(t) * 1e3:.1f} ms, "
           f"p90 {np.percentile(t, 90) * 1e3:.1f} ms, p99 {np.percentile(t, 99) * 1e3:.1f} ms, "
           f"max {t.max() * 1e3:.1f} ms")
+    print(f"  CPU time per target (this process; steadier on a shared machine): median "
+          f"{np.median(c) * 1e3:.1f} ms, p90 {np.percentile(c, 90) * 1e3:.1f} ms, "
+          f"p99 {np.percentile(c, 99) * 1e3:.1f} ms")
     print(f"  fitness evaluations median {np.median(ev):.0f}, IPOPT iterations median "
           f"{np.median(it):.0f} (p99 {np.percentile(it, 99):.0f})")
     return {"targets": len(rows), "success": ok, "flagged_unreachable": flagged,
             "wall_s_median": float(np.median(t)), "wall_s_p90": float(np.percentile(t, 90)),
-            "wall_s_p99": float(np.percentile(t, 99)), "ipopt_iterations_median": float(np.median(it))}
+            "wall_s_p99": float(np.percentile(t, 99)), "cpu_s_median": float(np.median(c)),
+            "cpu_s_p99": float(np.percentile(c, 99)), "ipopt_iterations_median": float(np.median(it))}
 
 
 def main() -> None:
