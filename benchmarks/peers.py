@@ -384,11 +384,14 @@ def main() -> None:
             proc.join()
             continue
         workers[name] = (proc, parent)
-    try:
-        import pydrake, pinocchio  # noqa: E401, F401
-        print(f"versions: drake {getattr(pydrake, '__version__', '?')}, pinocchio {pinocchio.__version__}")
-    except ImportError:
-        pass
+    from importlib import metadata
+    versions = []
+    for package in ("drake", "pin", "casadi"):
+        try:
+            versions.append(f"{package} {metadata.version(package)}")
+        except metadata.PackageNotFoundError:
+            versions.append(f"{package} not installed")
+    print("versions: " + ", ".join(versions))
     rng = np.random.default_rng([args.seed, 5])
     report = {"machine": describe_machine(), "sets": {}}
     for set_name in args.sets.split(","):

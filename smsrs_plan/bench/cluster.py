@@ -23,7 +23,7 @@ from ..model.files import InputError
 
 __all__ = ["map_on_cluster", "CONNECT_TIMEOUT_S"]
 
-CONNECT_TIMEOUT_S = 20
+CONNECT_TIMEOUT_S = 10  # seconds to reach the scheduler before it counts as bad input
 
 
 def _client(address: str):
