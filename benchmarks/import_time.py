@@ -17,6 +17,7 @@ the table has a column for each. Exit codes are checked (``ik case1`` must exit 
 import argparse
 import os
 import random
+import resource
 import subprocess
 import sys
 import tempfile
@@ -39,15 +40,19 @@ COMMANDS = {
 FLOOR = 'python -c "import casadi"'
 
 
-def run_once(tree: Path, args: list[str], pycache: str) -> float:
+def run_once(tree: Path, args: list[str], pycache: str) -> tuple[float, float]:
+    """(wall, CPU) seconds of one process; CPU = user + system time of the child."""
     env = {**os.environ, "PYTHONPATH": str(tree), "PYTHONPYCACHEPREFIX": pycache}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, *args], cwd=tree, env=env, capture_output=True)
     wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if proc.returncode != 0:
         raise SystemExit(f"{tree}: {' '.join(args[-3:])} exited {proc.returncode}: "
                          f"{proc.stderr.decode()[-400:]}")
-    return wall
+    return wall, cpu
 
 
 def main() -> None:
@@ -73,17 +78,18 @@ def main() -> None:
         for job in jobs:
             times[job].append(run_once(trees[job[0]], COMMANDS[job[1]], pycache))
     names = list(trees)
-    header = f"| command | " + " | ".join(f"{n}: median / min (s) | {n}: median − floor (s)"
-                                            for n in names) + " |"
-    print(header)
-    print("|---|" + "---|---|" * len(names))
-    for command in COMMANDS:
-        cells = []
-        for n in names:
-            t = np.array(times[(n, command)])
-            floor = np.median(times[(n, FLOOR)])
-            cells += [f"{np.median(t):.3f} / {t.min():.3f}", f"{np.median(t) - floor:+.3f}"]
-        print(f"| `{command}` | " + " | ".join(cells) + " |")
+    for k, what in ((0, "wall"), (1, "CPU (user + system of the process)")):
+        print(f"\n{what} time, seconds:")
+        print("| command | " + " | ".join(f"{n}: median / min | {n}: median − floor"
+                                        for n in names) + " |")
+        print("|---|" + "---|---|" * len(names))
+        for command in COMMANDS:
+            cells = []
+            for n in names:
+                t = np.array([v[k] for v in times[(n, command)]])
+                floor = np.median([v[k] for v in times[(n, FLOOR)]])
+                cells += [f"{np.median(t):.3f} / {t.min():.3f}", f"{np.median(t) - floor:+.3f}"]
+            print(f"| `{command}` | " + " | ".join(cells) + " |")
     print(f"machine after: {describe_machine()}")
 
 
