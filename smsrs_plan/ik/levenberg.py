@@ -1,5 +1,5 @@
-"""Levenberg–Marquardt on the least-squares task residual, exact Jacobian, compiled: the cheap
-first try of every ``fast`` start.
+"""Levenberg–Marquardt on the least-squares task residual with its exact Jacobian: the cheap
+first try of every ``fast`` start (stage 0 of :mod:`smsrs_plan.ik.multistart`).
 
 The residual is the one the IPOPT least-squares stage (:func:`smsrs_plan.ik.polish.least_squares`)
 squares and sums, per task pair ``k`` and only the errors the task kind scores:
@@ -12,19 +12,20 @@ the task rows alone (a VM step costs about half); only an answer that meets the 
 overlapping modules goes on from there with the collision rows. Its Jacobian comes from
 CasADi's algorithmic differentiation of the one symbolic chain (:mod:`smsrs_plan.model.kinematics`,
 through :class:`~smsrs_plan.model.fitness.SymbolicModel`); the targets are a parameter, so the
-function is built once per chain and task structure, compiled to C when a compiler is there
-(:mod:`smsrs_plan.model.compiled`, cached on disk; ``multistart`` compiles it when the
-fitness is compiled, as ``solve_ik(..., compiled=True)`` asks: a new structure takes 1-2 s to
-compile, the CasADi virtual machine costs ~1.5x per solve) and called through a CasADi buffer (no
-conversion per call).
+function is built once per chain and task structure (a few ms) and called through a CasADi
+buffer (no conversion per call). It runs on the CasADi virtual machine unless the fitness is
+compiled (``solve_ik(..., compiled=True)``): then it is compiled C (:mod:`smsrs_plan.model.compiled`,
+cached on disk). Measured: one residual-and-Jacobian call 71 us on the VM, 4 us compiled with
+``-O3``, but gcc takes 1.5-8 s per new task structure, so the default stays the VM (a solve
+costs ~10-15 % more on it, benchmarks/peers.py).
 
 Why not IPOPT for this step: on a reachable target the least-squares problem has a zero
 residual and a Gauss–Newton step converges quadratically; an IPOPT solve pays its set-up, the
-barrier and the collision constraints (measured: ~10-20 ms a start against ~1 ms here). What
-this stage does *not* do is what IPOPT is kept for: its collisions are penalties, not
-constraints, and it treats the joint limits only by projection, so its answer is taken only when it meets the task to
-``ftol`` by the paper fitness, inside the limits and collision-free; every other start goes on to
-IPOPT (:mod:`smsrs_plan.ik.multistart`). ``scipy.optimize.least_squares`` would do the same
+barrier and the collision constraints (measured on 1000 random reachable targets: CPU median
+60 ms per target before this stage, 9 ms with it). What this stage does *not* do is what IPOPT
+is kept for: its collisions are penalties, not constraints, and it treats the joint limits only
+by projection, so its answer is taken only when it meets the task to ``ftol`` by the paper
+fitness (then inside the limits and collision-free); otherwise the IPOPT stages run. ``scipy.optimize.least_squares`` would do the same
 iteration, at a cost of ~0.7 s of import per process and of its per-call Python overhead
 (several times the whole solve here).
 
@@ -53,7 +54,8 @@ from .nlp import scored_terms
 __all__ = ["residual_jacobian", "task_rows", "levenberg_marquardt", "LM_MAX_ITER", "STALL_RATIO",
            "LM_CLEARANCE_M"]
 
-LM_MAX_ITER = 400    # evaluations per start: reachable regular targets take 5-40, a singular one (workspace boundary) up to a few hundred
+LM_MAX_ITER = 400    # evaluations per start: regular reachable targets take 5-40, a singular
+                     # one (the workspace boundary) up to a few hundred
 STALL_RATIO = 0.5    # less than half the cost gone over STALL_WINDOW accepted steps: stalled
 STALL_WINDOW = 4
 LM_CLEARANCE_M = 1e-3  # the collision rows push every moving pair to at least this gap

@@ -1,15 +1,17 @@
 """Fast multistart IK: Levenberg–Marquardt first, then screen basins with a cheap
 least-squares IPOPT and polish only the best.
 
-Stage 0 (:mod:`smsrs_plan.ik.levenberg`): compiled Levenberg–Marquardt on the exact Jacobian
-from up to ``lm_starts`` starts: the best by the paper fitness of ``LM_POOL`` uniform points
-(their own seeded stream), each more than ``min_distance_rad`` from the ones used before. The first answer that meets
-the task to ``ftol`` by the paper fitness (so inside the limits and collision-free) is the
-result: on a reachable target that is the whole solve. A zero-residual answer whose modules
-overlap is handed to the IPOPT least-squares stage (collision constraints) as a start.
-Stage 0 ends early once ``lm_probe`` starts all stopped with a residual (cost above
-``ZERO_RESIDUAL``) and none met the task: the target looks unreachable, and the IPOPT stages
-below, unchanged, find its best compromise (case2's optimum keeps its measured 10 of 10).
+Stage 0 (:mod:`smsrs_plan.ik.levenberg`): Levenberg–Marquardt on the exact Jacobian from up
+to ``lm_starts`` starts: the best by the paper fitness of ``LM_POOL`` uniform points (their
+own seeded stream ``[seed, 3]``), each more than ``min_distance_rad`` from the ones used
+before. Each start runs on the task rows; an answer that meets the task with overlapping modules
+goes on with the collision rows. The first answer that meets the task to ``ftol`` by the paper
+fitness (so inside the limits and collision-free) is the result: on a reachable target that is
+the whole solve. A zero-residual answer whose modules still overlap is handed to the IPOPT
+least-squares stage (collision constraints) as a start. Stage 0 ends early once ``lm_probe``
+starts all stopped with a residual (cost above ``ZERO_RESIDUAL``) and none met the task: the
+target looks unreachable, and the IPOPT stages below, unchanged and on their own seeded stream,
+find its best compromise (case2 gives, seed for seed, the answer it gave without stage 0).
 
 The global stage of the paper (SHCP) spends tens of thousands of fitness evaluations to find a
 basin that IPOPT then polishes. Measured on case2 (40 uniform starts): the value a loose
