@@ -62,9 +62,11 @@ def main() -> None:
                         help="another source tree to measure side by side (the 'before')")
     parser.add_argument("--seed", type=int, default=0, help="seed of the shuffled order")
     args = parser.parse_args()
-    trees = {"this tree": HERE} | ({f"{args.tree}": args.tree.resolve()} if args.tree else {})
+    # columns are named, not given by path: the printed tables go into docs/results
+    trees = {"this tree": HERE} | ({"--tree": args.tree.resolve()} if args.tree else {})
     print(f"machine: {describe_machine()}")
-    print(f"python {sys.executable}; {args.repeats} rounds, order shuffled per round")
+    print(f"python {sys.version.split()[0]} (this interpreter for every command); {args.repeats} "
+          f"rounds, order shuffled per round")
     jobs = [(t, c) for t in trees for c in COMMANDS]
     # bytecode of every tree in one folder outside them (a tree may be read-only; none is
     # written to), compiled in this warm-up round, so no measured run compiles
