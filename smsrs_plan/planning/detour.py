@@ -31,7 +31,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.optimize import OptimizeResult
+from ..model.result import Result
 
 from ..model.chain import Chain
 from .motion_check import BatchClearance, batch_clearance, check_path
@@ -44,7 +44,7 @@ DETOUR_TIME_S = 5.0  # default planning time limit (s); a path that exists is fo
 _MAX_DEPTH = 24      # bisection levels of certify_segment (intervals down to 2^-24 of a segment)
 
 
-class DetourResult(OptimizeResult):
+class DetourResult(Result):
     """``success``; ``waypoints_rad`` (K, n_joints) from start to goal, certified straight segments
     between them (None without success); ``check`` (MotionCheck of the whole path); ``planner``;
     ``raw_waypoints`` (the planner's own vertices before simplification); ``time_s``

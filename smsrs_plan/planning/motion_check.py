@@ -21,7 +21,7 @@ import math
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import OptimizeResult
+from ..model.result import Result
 
 from ..model.chain import Chain
 from ..model.compiled import compile_function
@@ -31,7 +31,7 @@ __all__ = ["MotionCheck", "check_segment", "check_path", "BatchClearance", "batc
            "check_timed", "sampled_collision"]
 
 
-class MotionCheck(OptimizeResult):
+class MotionCheck(Result):
     """Result of a motion check.
 
     - ``certified``: every pair keeps a positive clearance over the whole motion (guaranteed)

@@ -24,7 +24,7 @@ import time
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import OptimizeResult
+from ..model.result import Result
 
 from ..model.chain import Chain
 from ..model.kinematics import kinematics
@@ -45,7 +45,7 @@ KNOT_COUNTS = (3, 7, 15, 31)  # tried in turn until a certified path is found
 SHORTEN_KNOTS = 7  # knots of shorten_path (7: 0.3-1 s per solve measured, benchmarks/detours.py)
 
 
-class PathResult(OptimizeResult):
+class PathResult(Result):
     """``success``; ``waypoints_rad`` (K, n_joints) from start to goal, certified collision-free
     straight segments between them (None without success); ``check`` (the motion check of the
     whole path); ``knots`` (interior knots of the optimisation that succeeded); ``attempts``
