@@ -111,6 +111,21 @@ def _plan(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _export(args: argparse.Namespace) -> int:
+    from .export.urdf import urdf_text, write_urdf
+    from .model.chain import load_chain
+
+    chain = load_chain(args.chain)
+    if args.out == "-":
+        sys.stdout.write(urdf_text(chain))
+        return EXIT_OK
+    out = Path(args.out) if args.out else Path(f"{chain.name}.urdf")
+    if out.is_dir():
+        raise InputError(out, None, "--out is a folder; give the URDF file's name")
+    print(write_urdf(chain, out))
+    return EXIT_OK
+
+
 def _stem(ref: str) -> str:
     name = Path(ref).name
     return name.rsplit(".", 1)[0] if name.endswith((".toml", ".json")) else name
@@ -249,6 +264,17 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--no-plots", dest="plots", action="store_false",
                        help="skip the PNG figures")
     bench.set_defaults(run=_bench)
+
+    export = sub.add_parser("export", help="write the chain in another tool's format (URDF)",
+                            **sub_options,
+                            description="Write the chain as a URDF robot description: one link per "
+                                        "module, named as the module, whose frame is the module "
+                                        "frame; revolute joints named qa1..qb12 as in plan.json.")
+    export.add_argument("format", choices=("urdf",), help="urdf (the only format so far)")
+    export.add_argument("--chain", default="smsrs9",
+                        help="chain file or bundled name (default smsrs9)")
+    export.add_argument("--out", help="file to write (default <chain name>.urdf; - for stdout)")
+    export.set_defaults(run=_export)
     return parser
 
 
