@@ -81,7 +81,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from .planning.outputs import PLAN_FILES, plan_document, trajectory_csv, write_plan_files
+    from .planning.outputs import plan_document, trajectory_csv, write_plan_files
     from .planning.pipeline import PlanningError, describe_plan, plan
 
     out = Path(args.out) if args.out else Path("out") / f"{_stem(args.from_)}-to-{_stem(args.to)}"
@@ -95,13 +95,20 @@ def _plan(args: argparse.Namespace) -> int:
         return EXIT_NO_PLAN
     from .planning.figures import configuration_figure, png_bytes, trajectory_figure  # matplotlib only here
 
-    doc = plan_document(res)
     files = {"trajectory.csv": trajectory_csv(res),
              "configuration.png": png_bytes(configuration_figure(res)),
-             "trajectory.png": png_bytes(trajectory_figure(res)),
-             "plan.json": json.dumps(doc, indent=2) + "\n"}
+             "trajectory.png": png_bytes(trajectory_figure(res))}
+    if args.animation:
+        from .planning.animation import animation_file, frame_samples
+
+        log.info("drawing the animation (%d frames) ...", frame_samples(res.trajectory.t_s)[0].size)
+        name, film = animation_file(res)
+        files[name] = film
+    doc = plan_document(res)
+    doc["files"] = [*files, "plan.json"]
+    files["plan.json"] = json.dumps(doc, indent=2) + "\n"
     write_plan_files(out, files)
-    where = f"files in {out}/: {', '.join(PLAN_FILES)}"
+    where = f"files in {out}/: {', '.join(doc['files'])}"
     if args.json:
         print(json.dumps(doc, indent=2))
         print(where, file=sys.stderr)
@@ -224,7 +231,8 @@ def build_parser() -> argparse.ArgumentParser:
                         **sub_options,
                         description="Plan a collision-free, jerk-limited joint trajectory from a start "
                                     "configuration to the configuration a task asks for, and write "
-                                    "trajectory.csv, plan.json, configuration.png and trajectory.png.")
+                                    "trajectory.csv, plan.json, configuration.png, trajectory.png "
+                                    "and animation.gif (animation.mp4 when ffmpeg is present).")
     pl.add_argument("--from", dest="from_", required=True, metavar="START",
                     help="start: 'current' (cases/current.toml), a state file (q_deg), or a case "
                          "(its IK is solved first)")
@@ -237,6 +245,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="nearest (default): among equally accurate IK solutions the one nearest "
                          "the start; best: the IK's own solution")
     _add_ik_options(pl, chain_default="the one the files name")
+    pl.add_argument("--no-animation", dest="animation", action="store_false",
+                    help="skip animation.gif (animation.mp4 with ffmpeg), the film of the motion: "
+                         "drawing it takes about as long as planning (benchmarks/animation_time.py)")
     pl.add_argument("--json", action="store_true", help="print plan.json's content on stdout too")
     pl.set_defaults(run=_plan)
 

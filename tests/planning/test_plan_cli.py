@@ -16,7 +16,7 @@ from smsrs_plan.planning.figures import CONFIGURATION_SIZE_PX, TRAJECTORY_SIZE_P
 ROOT = Path(__file__).resolve().parents[2]
 DATA = Path(__file__).resolve().parents[1] / "data"
 
-FAST = ["--iterations", "150"]
+FAST = ["--iterations", "150", "--no-animation"]  # the film is tested by case1_run alone
 
 
 def png_size(path):
@@ -28,15 +28,25 @@ def png_size(path):
 @pytest.fixture(scope="module")
 def case1_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("plan") / "case1"
-    code = cli.main(["plan", "--from", "current", "--to", "case1", "--out", str(out), *FAST])
+    code = cli.main(["plan", "--from", "current", "--to", "case1", "--out", str(out),
+                     "--iterations", "150"])
     return code, out
 
 
-def test_writes_the_four_files(case1_run):
+def test_writes_the_five_files(case1_run):
     code, out = case1_run
     assert code == 0
-    assert sorted(p.name for p in out.iterdir()) == ["configuration.png", "plan.json",
-                                                     "trajectory.csv", "trajectory.png"]
+    names = ["animation.gif", "configuration.png", "plan.json", "trajectory.csv", "trajectory.png"]
+    assert sorted(p.name for p in out.iterdir()) == names
+    assert sorted(json.loads((out / "plan.json").read_text())["files"]) == names
+    assert (out / "animation.gif").read_bytes()[:6] == b"GIF89a"
+
+
+def test_no_animation_skips_the_film(tmp_path):
+    out = tmp_path / "still"
+    assert cli.main(["plan", "--from", "current", "--to", "case3", "--out", str(out), *FAST]) == 0
+    assert "animation.gif" not in {p.name for p in out.iterdir()}
+    assert "animation.gif" not in json.loads((out / "plan.json").read_text())["files"]
 
 
 def test_pngs_are_images_of_the_expected_size(case1_run):
@@ -91,7 +101,8 @@ def test_summary_and_json_on_stdout(tmp_path, capsys):
 
 def test_default_out_folder(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    assert cli.main(["plan", "--from", "current", "--to", str(DATA / "crossing_goal.toml")]) == 0
+    assert cli.main(["plan", "--from", "current", "--to", str(DATA / "crossing_goal.toml"),
+                     "--no-animation"]) == 0
     assert (tmp_path / "out" / "current-to-crossing_goal" / "plan.json").is_file()
 
 
@@ -109,7 +120,8 @@ def test_rewrite_replaces_an_old_plan(tmp_path):
     out = tmp_path / "again"
     out.mkdir()
     (out / "plan.json").write_text("{}")
-    args = ["plan", "--from", str(DATA / "crossing_goal.toml"), "--to", "current", "--out", str(out)]
+    args = ["plan", "--from", str(DATA / "crossing_goal.toml"), "--to", "current", "--out", str(out),
+            "--no-animation"]
     assert cli.main(args) == 0
     assert json.loads((out / "plan.json").read_text())["goal"]["name"] == "current"
 

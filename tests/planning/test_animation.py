@@ -1,0 +1,73 @@
+"""animation.gif: which samples become frames, and the film itself (decoded with Pillow)."""
+
+import json
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from smsrs_plan.model.kinematics import pair_clearances_m
+from smsrs_plan.planning.animation import (FPS, SIZE_PX, animation_file, closest_moving_pairs,
+                                           frame_samples)
+from smsrs_plan.planning.pipeline import plan
+
+
+def test_frames_play_in_real_time_when_they_fit():
+    t = np.arange(0, 72) * 0.1  # 7.1 s at dt 0.1: one frame per sample at 10 fps
+    idx, stride = frame_samples(t, fps=10, max_frames=120)
+    assert stride == 1 and idx.tolist() == list(range(72))
+
+
+def test_a_fine_dt_is_thinned_to_the_frame_rate_and_the_last_sample_kept():
+    t = np.arange(0, 701) * 0.01
+    idx, stride = frame_samples(t, fps=10, max_frames=120)
+    assert stride == 10 and idx[0] == 0 and idx[-1] == 700
+    assert np.all(np.diff(t[idx]) <= 0.1 + 1e-12)
+
+
+def test_a_long_motion_is_shown_faster_within_max_frames():
+    t = np.arange(0, 601) * 0.1  # 60 s
+    idx, stride = frame_samples(t, fps=10, max_frames=120)
+    assert len(idx) <= 120 and stride == 6 and idx[-1] == 600
+
+
+@pytest.fixture(scope="module")
+def short_plan(tmp_path_factory):
+    goal = tmp_path_factory.mktemp("anim") / "bent.json"
+    q = [0.0] * 24
+    q[0], q[13], q[4] = 20.0, -15.0, 10.0
+    goal.write_text(json.dumps({"chain": "smsrs9", "q_deg": q}))
+    return plan("current", goal)
+
+
+def test_gif_has_one_frame_per_chosen_sample_at_the_film_size(short_plan, tmp_path):
+    name, data = animation_file(short_plan, prefer_mp4=False, max_frames=12)
+    assert name == "animation.gif"
+    path = tmp_path / name
+    path.write_bytes(data)
+    with Image.open(path) as im:
+        assert im.format == "GIF" and im.size == SIZE_PX
+        idx, _ = frame_samples(short_plan.trajectory.t_s, max_frames=12)
+        assert im.n_frames >= len(idx) - 1  # Pillow merges identical frames (the held end)
+        assert im.info["duration"] == 1000 // FPS
+        im.seek(0)
+        first = np.asarray(im.convert("RGB"))
+        im.seek(im.n_frames - 1)
+        last = np.asarray(im.convert("RGB"))
+    assert first.std() > 5 and np.abs(first.astype(int) - last).sum() > 0  # drawn, and it moves
+
+
+def test_marked_pair_is_the_closest_moving_pair(short_plan):
+    """The film marks, at each frame, the pair of smallest clearance among the pairs whose
+    distance the joints change (the neighbours' fixed 107 mm gap is not of interest)."""
+    chain = short_plan.chain
+    Q = short_plan.trajectory.q_rad
+    k, clearance = closest_moving_pairs(chain, Q)
+    C = pair_clearances_m(chain, Q)
+    assert C.min() < clearance.min()  # this plan's smallest clearance overall: a neighbour pair
+    rng = np.random.default_rng(0)  # independently: the pairs whose distance the joints change
+    spread = pair_clearances_m(chain, rng.uniform(chain.q_min_rad, chain.q_max_rad, (50, 24))).std(0)
+    varies = spread > 1e-9
+    assert 0 < varies.sum() < varies.size
+    np.testing.assert_array_equal(clearance, C[:, varies].min(axis=1))
+    assert np.all(varies[k]) and np.all(C[np.arange(len(Q)), k] == clearance)
