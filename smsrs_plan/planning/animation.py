@@ -17,7 +17,6 @@ the plan's duration or ``--dt``. matplotlib's animation writers do the encoding:
 
 from __future__ import annotations
 
-import io
 import math
 import tempfile
 from pathlib import Path
@@ -69,36 +68,56 @@ def closest_moving_pairs(chain, Q_rad: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return k, C[np.arange(C.shape[0]), k]
 
 
-def _rgb(fig: Figure) -> Image.Image:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="rgba", dpi=DPI)
-    size = (int(fig.bbox.width), int(fig.bbox.height))
-    return Image.frombuffer("RGBA", size, buf.getbuffer(), "raw", "RGBA", 0, 1).convert("RGB")
+class _Blit:
+    """Draws the static part of the figure once and, per frame, only what moves (matplotlib's
+    blitting: ``copy_from_bbox`` / ``restore_region`` / ``draw_artist`` on the Agg canvas), with
+    the 3D artists depth-sorted as Axes3D.draw sorts them."""
+
+    def __init__(self, fig: Figure, ax, polys: list, others: list):
+        self.fig, self.ax, self.polys, self.others = fig, ax, polys, others
+        for a in polys + others:
+            a.set_animated(True)
+        fig.canvas.draw()  # everything not animated, once
+        self.background = fig.canvas.copy_from_bbox(fig.bbox)
+
+    def rgb(self) -> Image.Image:
+        canvas = self.fig.canvas
+        canvas.restore_region(self.background)
+        depth = [p.do_3d_projection() for p in self.polys]
+        for k in np.argsort(depth)[::-1]:  # farthest first
+            self.fig.draw_artist(self.polys[k])
+        for a in self.others:
+            self.fig.draw_artist(a)
+        return Image.fromarray(np.asarray(canvas.buffer_rgba())).convert("RGB")
 
 
 class _GifWriter(animation.PillowWriter):
-    """matplotlib's PillowWriter with one palette for the whole film (``palette``: a P image,
-    made from the first and last frames), frames mapped to it without dithering: Pillow then
-    stores each frame as it is instead of choosing a palette per frame, which took longer than
-    drawing the frames."""
+    """matplotlib's PillowWriter, fed the blitted frames, with one palette for the whole film
+    (made from its first and last frames) and no dithering: Pillow then stores each frame as it
+    is instead of choosing a palette per frame, which took longer than drawing the frames."""
 
-    def __init__(self, *, palette: Image.Image, **kwargs):
+    def __init__(self, *, blit: _Blit, palette: Image.Image, **kwargs):
         super().__init__(**kwargs)
-        self._palette = palette
+        self._blit, self._palette = blit, palette
 
     def grab_frame(self, **savefig_kwargs):
-        self._frames.append(_rgb(self.fig).quantize(palette=self._palette, dither=Image.Dither.NONE))
+        self._frames.append(self._blit.rgb().quantize(palette=self._palette,
+                                                      dither=Image.Dither.NONE))
 
     def finish(self):
         self._frames[0].save(self.outfile, save_all=True, append_images=self._frames[1:],
                              duration=int(1000 / self.fps), loop=0, optimize=False)
 
 
-def _writer(fps: int, prefer_mp4: bool, palette):
-    if prefer_mp4 and animation.writers.is_available("ffmpeg"):
-        return "animation.mp4", animation.FFMpegWriter(fps=fps, codec="h264",
-                                                      extra_args=["-pix_fmt", "yuv420p"])
-    return "animation.gif", _GifWriter(fps=fps, palette=palette())
+class _Mp4Writer(animation.FFMpegWriter):
+    """matplotlib's FFMpegWriter (H.264), fed the blitted frames (raw RGBA, its frame format)."""
+
+    def __init__(self, *, blit: _Blit, **kwargs):
+        super().__init__(codec="h264", extra_args=["-pix_fmt", "yuv420p"], **kwargs)
+        self._blit = blit
+
+    def grab_frame(self, **savefig_kwargs):
+        self._proc.stdin.write(self._blit.rgb().convert("RGBA").tobytes())
 
 
 def animation_file(res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRAMES,
@@ -111,7 +130,7 @@ def animation_file(res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRA
     pairs = module_pairs(chain)
     k_pair, clearance = closest_moving_pairs(chain, Q)
 
-    fig = Figure(figsize=(SIZE_PX[0] / DPI, SIZE_PX[1] / DPI))
+    fig = Figure(figsize=(SIZE_PX[0] / DPI, SIZE_PX[1] / DPI), dpi=DPI)
     FigureCanvasAgg(fig)
     ax = fig.add_axes((0.0, 0.07, 1.0, 0.8), projection="3d")
     pts = poses[:, :, :3, 3].reshape(-1, 3)
@@ -167,24 +186,25 @@ def animation_file(res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRA
             text.set_color("tab:red" if k in (i, j) else "0.1")
         corner.set_text(f"t = {t[f]:5.2f} s\nclosest moving pair {names[i]}-{names[j]}: "
                         f"{clearance[f] * 1e3:7.1f} mm")
-        return [*cubes, line, gap, *labels, corner]
 
+    blit = _Blit(fig, ax, cubes, [line, gap, *labels, corner])
     hold = max(0, round(HOLD_S * fps))
     frames = list(range(len(idx))) + [len(idx) - 1] * hold
-    def palette() -> Image.Image:
+    if prefer_mp4 and animation.writers.is_available("ffmpeg"):
+        name, writer = "animation.mp4", _Mp4Writer(fps=fps, blit=blit)
+    else:
         ends = []
         for f in (0, len(idx) - 1):
             draw(f)
-            ends.append(_rgb(fig))
+            ends.append(blit.rgb())
         montage = Image.new("RGB", (ends[0].width, 2 * ends[0].height))
         montage.paste(ends[0], (0, 0))
         montage.paste(ends[1], (0, ends[0].height))
-        return montage.quantize(colors=128, method=Image.Quantize.MEDIANCUT)
-
-    name, writer = _writer(fps, prefer_mp4, palette)
+        palette = montage.quantize(colors=128, method=Image.Quantize.MEDIANCUT)
+        name, writer = "animation.gif", _GifWriter(fps=fps, blit=blit, palette=palette)
     with tempfile.TemporaryDirectory(prefix="smsrs-plan-animation-") as tmp:
         path = Path(tmp) / name
-        with writer.saving(fig, str(path), DPI):  # one Agg render per frame (FuncAnimation: two)
+        with writer.saving(fig, str(path), DPI):
             for f in frames:
                 draw(f)
                 writer.grab_frame()

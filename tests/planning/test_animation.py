@@ -2,6 +2,8 @@
 
 import json
 
+from matplotlib import animation
+
 import numpy as np
 import pytest
 from PIL import Image
@@ -71,3 +73,9 @@ def test_marked_pair_is_the_closest_moving_pair(short_plan):
     assert 0 < varies.sum() < varies.size
     np.testing.assert_array_equal(clearance, C[:, varies].min(axis=1))
     assert np.all(varies[k]) and np.all(C[np.arange(len(Q)), k] == clearance)
+
+
+@pytest.mark.skipif(not animation.writers.is_available("ffmpeg"), reason="ffmpeg not on the PATH")
+def test_mp4_when_ffmpeg_is_present(short_plan):
+    name, data = animation_file(short_plan, max_frames=12)
+    assert name == "animation.mp4" and data[4:8] == b"ftyp"
