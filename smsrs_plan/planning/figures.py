@@ -63,20 +63,69 @@ def _frame(ax, T: np.ndarray, length_m: float, *, dashed: bool, width: float) ->
                 ls="--" if dashed else "-")
 
 
-def _draw_configuration(ax, chain: Chain, T: np.ndarray, title: str, task_modules: set[str]) -> None:
+def _draw_configuration(ax, chain: Chain, T: np.ndarray, title: str, task_modules: set[str],
+                        *, frames: bool) -> list[tuple[np.ndarray, str, dict]]:
+    """Cubes and chain line; task modules' frames when ``frames``. Returns the labels to place:
+    (3D anchor, text, text options)."""
     order = _chain_order(chain)
     centres = T[:, :3, 3]
     ax.plot(*centres[order].T, color="0.2", lw=1.5, zorder=1)
+    labels = []
     for i, m in enumerate(chain.modules):
         edge = 2 * m.radius_m / math.sqrt(3)
         poly = Poly3DCollection(_cube_faces(T[i], edge), facecolor=_SIDE_COLOUR[m.side],
                                 edgecolor="0.15", linewidths=0.6, alpha=0.35)
         ax.add_collection3d(poly)
-        ax.text(*(centres[i] + np.array([0, 0, edge * 0.8])), m.name, fontsize=11,
-                fontweight="bold" if m.name in task_modules else "normal", ha="center")
-        if m.name in task_modules:
+        labels.append((centres[i], m.name,
+                       {"fontsize": 11, "fontweight": "bold" if m.name in task_modules else "normal"}))
+        if m.name in task_modules and frames:
             _frame(ax, T[i], 0.45, dashed=False, width=2.5)
     ax.set_title(title, fontsize=13)
+    return labels
+
+
+def _place_labels(fig: Figure, ax, labels: list[tuple[np.ndarray, str, dict]], *,
+                  shift_px: float = 24.0, gap_px: tuple[float, float] = (34.0, 18.0)) -> None:
+    """Write ``labels`` just right of their 3D anchors (over the cubes), pushed apart on screen where they would
+    overlap (two modules one behind the other), with a thin leader line when moved.
+
+    Needs the figure's final size and the axes' limits and view: it projects the anchors with
+    the projection of a first draw, then places 2D texts in axes coordinates.
+    """
+    from mpl_toolkits.mplot3d import proj3d
+
+    if not labels:
+        return
+    FigureCanvasAgg(fig)
+    fig.canvas.draw()  # sets ax.M, the projection
+    xyz = np.array([a for a, _, _ in labels], float)
+    px, py, _ = proj3d.proj_transform(xyz[:, 0], xyz[:, 1], xyz[:, 2], ax.M)
+    anchor = ax.transData.transform(np.c_[px, py])
+    pos = anchor + np.array([shift_px, 0.0])
+    scale = np.array(gap_px)
+    for _ in range(200):  # push overlapping labels apart, in units of a label's size
+        moved = False
+        for i in range(len(pos)):
+            for j in range(i + 1, len(pos)):
+                d = (pos[j] - pos[i]) / scale
+                dist = math.hypot(*d)
+                if dist < 1.0:
+                    direction = d / dist if dist > 1e-9 else np.array([0.0, 1.0])
+                    step = 0.5 * (1.0 - dist) * direction * scale + 0.5 * direction
+                    pos[i] -= step
+                    pos[j] += step
+                    moved = True
+        if not moved:
+            break
+    to_axes = ax.transAxes.inverted()
+    for (_, text, options), a, p in zip(labels, anchor, pos):
+        pa, aa = to_axes.transform(p), to_axes.transform(a)
+        ax.text2D(*pa, text, transform=ax.transAxes, ha="left", va="center", zorder=1000,
+                  bbox={"facecolor": "white", "alpha": 0.6, "edgecolor": "none", "pad": 0.6},
+                  **options)
+        if math.hypot(*(p - a)) > shift_px + 6:
+            ax.add_artist(Line2D([aa[0], pa[0]], [aa[1], pa[1]], transform=ax.transAxes,
+                                 color="0.5", lw=0.7, zorder=999))
 
 
 def _targets_in_base(res: PlanResult, T_goal: np.ndarray) -> dict[str, np.ndarray]:
@@ -99,32 +148,37 @@ def _targets_in_base(res: PlanResult, T_goal: np.ndarray) -> dict[str, np.ndarra
 
 
 def configuration_figure(res: PlanResult) -> Figure:
-    """Start (left) and goal (right) in 3D: modules as cubes with their attitude, the chain as a
-    line, task targets as dashed frames (x red, y green, z blue) next to the achieved frames."""
+    """Start (left) and goal (right) in 3D at one scale: modules as cubes with their attitude,
+    the chain as a line; a pose or attitude task's targets as dashed frames (x red, y green,
+    z blue) next to the achieved frames, a position task's target positions as crosses."""
     chain = res.chain
     T_start = module_poses(chain, res.q_start_rad)
     T_goal = module_poses(chain, res.q_goal_rad)
     targets = _targets_in_base(res, T_goal) if res.goal.kind == "case" else {}
+    position_only = res.goal.kind == "case" and res.goal.case.error == "position"
     fig = Figure(figsize=(CONFIGURATION_SIZE_PX[0] / DPI, CONFIGURATION_SIZE_PX[1] / DPI))
     start_title = f"start: {res.start.name} ({res.start.kind})"
     goal_title = f"goal: {res.goal.name} ({'IK, ' + res.ik_select if res.ik else 'state'})"
+    panels = []
     for k, (T, title, tasks) in enumerate(((T_start, start_title, set()),
                                            (T_goal, goal_title, set(targets)))):
         ax = fig.add_subplot(1, 2, k + 1, projection="3d")
-        _draw_configuration(ax, chain, T, title, tasks)
+        labels = _draw_configuration(ax, chain, T, title, tasks, frames=not position_only)
         pts = T[:, :3, 3]
         if k == 1:
-            middle = pts.mean(axis=0)
             for name, Tt in targets.items():
-                _frame(ax, Tt, 0.75, dashed=True, width=1.5)
-                away = Tt[:3, 3] - middle  # label outside the chain, clear of the cubes
-                away = away / (np.linalg.norm(away) or 1.0)
-                ax.text(*(Tt[:3, 3] + 0.7 * away), f"{name} target", fontsize=10, color="0.1",
-                        style="italic", ha="center")
+                if position_only:
+                    ax.scatter(*Tt[:3, 3], marker="x", s=90, color="k", linewidths=2)
+                else:
+                    _frame(ax, Tt, 0.75, dashed=True, width=1.5)
+                labels.append((Tt[:3, 3], f"{name} target",
+                               {"fontsize": 10, "color": "0.1", "style": "italic"}))
             pts = np.vstack([pts] + [T[None, :3, 3] for T in targets.values()])
-        # each panel its own bounding cube, equal scale on the three axes
+        panels.append((ax, pts, labels))
+    # one scale for both panels (equal on the three axes), each centred on its own chain
+    half = max((p.max(axis=0) - p.min(axis=0)).max() for _, p, _ in panels) / 2 + 0.6
+    for ax, pts, _ in panels:
         centre = (pts.max(axis=0) + pts.min(axis=0)) / 2
-        half = (pts.max(axis=0) - pts.min(axis=0)).max() / 2 + 0.6
         for axis, c in zip("xyz", centre):
             getattr(ax, f"set_{axis}lim")(c - half, c + half)
             getattr(ax, f"set_{axis}label")(f"{axis} (m, base frame)")
@@ -133,49 +187,110 @@ def configuration_figure(res: PlanResult) -> Figure:
     handles = [Patch(facecolor=_SIDE_COLOUR[s], alpha=0.5, edgecolor="0.15", label=lab)
                for s, lab in (("base", "base module"), ("a", "side a modules"), ("b", "side b modules"))]
     handles += [Line2D([], [], color="0.2", lw=1.5, label="chain (module centres)")]
-    if targets:
+    if targets and position_only:
+        handles += [Line2D([], [], color="k", marker="x", ls="", markersize=9, mew=2,
+                           label="task target position (bold label: task module)")]
+    elif targets:
         handles += [Line2D([], [], color=_AXIS_COLOUR[k], lw=2, label=f"task module frame {a}-axis")
                     for k, a in enumerate("xyz")]
         handles += [Line2D([], [], color="0.3", lw=1.5, ls="--",
                            label="task target frame (dashed; on the achieved one when met)")]
     fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=10, frameon=False)
     fig.suptitle(f"{res.start.name} -> {res.goal.name}: total joint motion "
-                 f"{np.degrees(np.abs(res.joint_motion_rad)).sum():.1f} deg", fontsize=14)
+                 f"{np.degrees(np.abs(res.joint_motion_rad)).sum():.1f} deg (both panels at "
+                 "one scale)", fontsize=14)
     fig.subplots_adjust(left=0.0, right=1.0, bottom=0.1, top=0.9, wspace=0.02)
+    for ax, _, labels in panels:
+        _place_labels(fig, ax, labels)
     return fig
 
 
+def _joint_groups(chain: Chain, side: str) -> list[tuple[str, list[int]]]:
+    """The joints of one side (joint-vector indices) grouped by the module they lead to: the
+    joints after the previous module up to and including this module's row; joints beyond the
+    last module of the side form a group of their own."""
+    offset = 0 if side == "a" else sum(not r.fixed for r in chain.rows_a)
+    rows = chain.rows_a if side == "a" else chain.rows_b
+    ends = sorted((m.link, m.name) for m in chain.modules if m.side == side)
+    groups, k, prev = [], offset, 0
+    for link, name in ends + [(len(rows), f"beyond {ends[-1][1]}" if ends else f"side {side}")]:
+        n = sum(not r.fixed for r in rows[prev:link])
+        if n:
+            groups.append((name, list(range(k, k + n))))
+        k, prev = k + n, link
+    return groups
+
+
+_JOINT_STYLES = ("-", "--", ":", "-.")
+_MIN_SPAN = {"q": 2.0, "qd": 1.0, "qdd": 0.5}  # deg, deg/s, deg/s²: the smallest y span drawn
+
+
 def trajectory_figure(res: PlanResult) -> Figure:
-    """Joint angles of side a and side b vs time, and the smallest pair clearance vs time."""
+    """Per side (columns a, b): joint angles, velocities and accelerations against time, one
+    colour per module the joints lead to and one line style per joint of it; below, the smallest
+    pair clearance. A side that does not move is drawn on a fixed ±1 deg span and says so (else
+    the axis would autoscale to 1e-10 deg of rounding noise)."""
     tr, chain = res.trajectory, res.chain
     fig = Figure(figsize=(TRAJECTORY_SIZE_PX[0] / DPI, TRAJECTORY_SIZE_PX[1] / DPI))
-    axes = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [2, 2, 1.4]})
-    q_deg = np.degrees(tr.q_rad)
+    grid = fig.add_gridspec(4, 2, height_ratios=[2, 1.4, 1.4, 1.6])
+    top = None
+    series = (("q", np.degrees(tr.q_rad), "angle (deg)", None),
+              ("qd", np.degrees(tr.qd_rad_s), "velocity (deg/s)", np.degrees(chain.velocity_max_rad_s)),
+              ("qdd", np.degrees(tr.qdd_rad_s2), "acceleration (deg/s²)",
+               np.degrees(chain.acceleration_max_rad_s2)))
     names = chain.joint_names
-    for ax, side in zip(axes[:2], ("a", "b")):
-        cols = [k for k, n in enumerate(names) if n.startswith(f"q{side}")]
-        colours = [f"C{c % 10}" for c in range(len(cols))]
-        for c, k in enumerate(cols):
-            ax.plot(tr.t_s, q_deg[:, k], color=colours[c], ls="-" if c < 10 else "--", label=names[k])
-        ax.set_ylabel(f"side {side} joint angle (deg)")
-        ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=9, ncol=1, frameon=False)
-        ax.grid(alpha=0.3)
-    ax = axes[2]
-    ax.plot(tr.t_s, res.sample_clearance_m * 1e3, color="k", lw=2, label="smallest, all pairs")
-    ax.plot(tr.t_s, res.sample_clearance_varying_m * 1e3, color="tab:purple", lw=1.5,
-            label="smallest, pairs that\nmove relative to\neach other")
-    ax.axhline(0.0, color="tab:red", lw=1.2, label="zero (contact)")
+    for col, side in enumerate(("a", "b")):
+        groups = _joint_groups(chain, side)
+        joints = [k for _, ks in groups for k in ks]
+        still = not joints or np.ptp(np.degrees(tr.q_rad[:, joints]), axis=0).max() < 1e-6
+        for row, (key, values, unit, limit) in enumerate(series):
+            ax = fig.add_subplot(grid[row, col], sharex=top)
+            top = top or ax
+            for g, (module, ks) in enumerate(groups):
+                for n, k in enumerate(ks):
+                    ax.plot(tr.t_s, values[:, k], color="0.4" if still else f"C{g % 10}", lw=1.4,
+                            ls=_JOINT_STYLES[n % len(_JOINT_STYLES)], label=f"{names[k]} ({module})")
+            if limit is not None and joints:
+                for sign in (1, -1):
+                    ax.axhline(sign * limit[joints].max(), color="0.4", lw=0.8, ls=(0, (4, 4)))
+            lo, hi = ax.get_ylim()
+            if still or hi - lo < _MIN_SPAN[key]:
+                mid = float(values[:, joints].mean()) if joints else 0.0
+                span = max(_MIN_SPAN[key], abs(limit[joints].max()) * 2.2 if limit is not None and still
+                           and joints else 0.0)
+                ax.set_ylim(mid - span / 2, mid + span / 2)
+            ax.set_ylabel(f"side {side} {unit}", fontsize=9)
+            ax.grid(alpha=0.3)
+            ax.tick_params(labelsize=8, labelbottom=False)
+            if row == 0:
+                ax.set_title(f"side {side}" + (": does not move" if still else ""), fontsize=12)
+                if joints and not still:
+                    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.03), fontsize=7.5,
+                              ncol=min(4, len(groups)), frameon=False, columnspacing=1.0,
+                              handlelength=2.4)
+    ax = fig.add_subplot(grid[3, :], sharex=top)
+    ax.plot(tr.t_s, res.sample_clearance_varying_m * 1e3, color="tab:purple", lw=2,
+            label="smallest over the pairs that move relative to each other")
+    ax.plot(tr.t_s, res.sample_clearance_m * 1e3, color="k", lw=1.2,
+            label="smallest over all pairs (neighbours keep a fixed gap)")
     ax.axhline(res.check.clearance_lower_bound_m * 1e3, color="tab:green", ls=":", lw=1.5,
-               label="certified lower\nbound (motion)")
-    ax.set_ylabel("clearance (mm)")
+               label="certified lower bound over the motion")
+    ax.axhline(0.0, color="tab:red", lw=1.2, label="zero (contact)")
+    ax.set_ylabel("clearance (mm)", fontsize=9)
     ax.set_xlabel("time (s)")
+    ax.set_ylim(bottom=min(0.0, ax.get_ylim()[0]))
     ax.grid(alpha=0.3)
-    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=9, frameon=False)
-    for a in axes:
+    ax.tick_params(labelsize=8)
+    ax.legend(loc="center left", bbox_to_anchor=(0.005, 0.5), fontsize=8, frameon=True,
+              framealpha=0.85)
+    for a in fig.axes:
         for t in tr.segment_start_s[1:]:
             a.axvline(t, color="0.5", ls=":", lw=1)
     segs = len(tr.segment_durations_s)
     fig.suptitle(f"{res.start.name} -> {res.goal.name}: {tr.duration_s:.2f} s, {segs} segment"
                  f"{'s' if segs != 1 else ''}, sampled every {tr.dt_s:g} s", fontsize=14)
-    fig.subplots_adjust(left=0.07, right=0.85, top=0.94, bottom=0.06, hspace=0.12)
+    fig.text(0.5, 0.945, "colour: the module the joints lead to; line style: its 1st, 2nd, 3rd "
+             "joint; dashed grey: ± velocity and acceleration limits", ha="center", fontsize=9,
+             color="0.3")
+    fig.subplots_adjust(left=0.06, right=0.985, top=0.91, bottom=0.055, hspace=0.42, wspace=0.16)
     return fig
