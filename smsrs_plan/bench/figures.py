@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import io
 import itertools
+import math
 import os
 from pathlib import Path
 
@@ -23,6 +24,8 @@ import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.ticker import LogLocator, NullFormatter
 
 from ..model.cases import load_case
 from ..model.chain import Chain, load_chain
@@ -76,6 +79,10 @@ def convergence_figure(histories: dict, *, case: str, x: str = "iteration") -> F
             ax.set_xlabel("iteration")
         else:  # populations differ by up to 20x (CMA-ES 13, DE 240): a log axis shows them all
             ax.set_xscale("log")
+            # labels on the decades only (the minor ticks' labels collided)
+            ax.xaxis.set_major_locator(LogLocator(base=10))
+            ax.xaxis.set_minor_locator(LogLocator(base=10, subs=np.arange(2, 10)))
+            ax.xaxis.set_minor_formatter(NullFormatter())
             ax.set_xlabel("fitness evaluations (log scale)")
         ax.set_ylabel("log10 best fitness")
         ax.set_title(f"{case}: {title}")
@@ -86,7 +93,9 @@ def convergence_figure(histories: dict, *, case: str, x: str = "iteration") -> F
 
 
 def segments_figure(histories: dict, *, case: str) -> Figure:
-    """Fig. 8 for one case: SHCP's best run, CMA-ES segments shaded, with LIW-PSO and CMA-ES."""
+    """Fig. 8 for one case: SHCP's best run, CMA-ES segments shaded, with LIW-PSO and CMA-ES.
+
+    The title says what is shaded only when SHCP's best run used CMA-ES at all."""
     best = best_runs(histories)
     fig = Figure(figsize=(7.5, 4.6))
     ax = fig.subplots()
@@ -94,11 +103,12 @@ def segments_figure(histories: dict, *, case: str) -> Figure:
     running = np.asarray(h["algorithm"]).astype(str)
     starts = np.flatnonzero(np.r_[True, running[1:] != running[:-1]])
     ends = np.r_[starts[1:], running.size]
-    label = "SHCP runs CMA-ES"
+    shaded = 0
     for s, e in zip(starts, ends):
         if running[s] == "cma":
-            ax.axvspan(s + 0.5, e + 0.5, color="tab:orange", alpha=0.18, label=label)
-            label = None  # one legend entry for all the segments
+            ax.axvspan(s + 0.5, e + 0.5, color="tab:orange", alpha=0.18,
+                       label="SHCP runs CMA-ES" if not shaded else None)  # one legend entry
+            shaded += 1
     for algorithm, style in (("pso", "--"), ("cma", ":")):
         if algorithm in best:
             ax.plot(np.arange(1, best[algorithm]["best_f"].size + 1),
@@ -106,7 +116,11 @@ def segments_figure(histories: dict, *, case: str) -> Figure:
     ax.plot(np.arange(1, h["best_f"].size + 1), _log10(h["best_f"]), "k-", lw=2, label="SHCP")
     ax.set_xlabel("iteration")
     ax.set_ylabel("log10 best fitness")
-    ax.set_title(f"{case}: SHCP's segments (shaded: CMA-ES, else LIW-PSO)")
+    if shaded:
+        ax.set_title(f"{case}: SHCP's segments (shaded: CMA-ES, {shaded} segment"
+                     f"{'s' if shaded != 1 else ''}; else LIW-PSO)")
+    else:
+        ax.set_title(f"{case}: SHCP's best run stayed in LIW-PSO (no CMA-ES segment)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -117,8 +131,7 @@ _CUBE_EDGES = [(0, 1), (1, 3), (3, 2), (2, 0), (4, 5), (5, 7), (7, 6), (6, 4),
                (0, 4), (1, 5), (2, 6), (3, 7)]
 
 
-def _draw_chain(ax, chain: Chain, q_rad: np.ndarray, *, color, label: str,
-                task_modules: set[str]) -> None:
+def _draw_chain(ax, chain: Chain, q_rad: np.ndarray, *, color, task_modules: set[str]) -> None:
     T = module_poses(chain, q_rad)
     names = chain.module_names
     index = {n: i for i, n in enumerate(names)}
@@ -129,33 +142,40 @@ def _draw_chain(ax, chain: Chain, q_rad: np.ndarray, *, color, label: str,
     for i, module in enumerate(chain.modules):
         half = module.radius_m / np.sqrt(3.0)  # the sphere's radius is half the body diagonal
         pts = T[i, :3, 3] + (half * corners) @ T[i, :3, :3].T
-        lw = 2.0 if module.name in task_modules else 0.6
+        lw = 2.2 if module.name in task_modules else 0.6
         for a, b in _CUBE_EDGES:
             ax.plot(*pts[[a, b]].T, color=color, lw=lw)
-    ax.plot([], [], color=color, label=label)
 
 
 def configurations_figure(chain: Chain, configurations: list[tuple[str, np.ndarray]], *,
                           title: str, task_modules: set[str] = frozenset()) -> Figure:
-    """Figs. 6-7: the chain at each ``(label, q_rad)`` in Σ_b; task modules drawn bold."""
-    fig = Figure(figsize=(6.5, 6))
-    ax = fig.add_subplot(projection="3d")
+    """Figs. 6-7: the chain at each ``(label, q_rad)`` in Σ_b, one panel each at one scale (in a
+    single panel equal or near solutions hid one another); task modules drawn bold."""
+    n = max(1, len(configurations))
+    cols = min(n, 2)
+    rows = math.ceil(n / cols)
+    fig = Figure(figsize=(5.2 * cols, 4.9 * rows + 0.5))
     colors = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
-    allp = []
-    for (label, q), color in zip(configurations, itertools.cycle(colors)):
-        _draw_chain(ax, chain, q, color=color, label=label, task_modules=set(task_modules))
-        allp.append(module_poses(chain, q)[:, :3, 3])
-    P = np.vstack(allp)
-    centre, half = P.mean(axis=0), 0.6 + np.max(np.ptp(P, axis=0)) / 2
-    ax.set_xlim(centre[0] - half, centre[0] + half)
-    ax.set_ylim(centre[1] - half, centre[1] + half)
-    ax.set_zlim(centre[2] - half, centre[2] + half)
-    ax.set_box_aspect((1, 1, 1))
-    ax.set_xlabel("x_b (m)")
-    ax.set_ylabel("y_b (m)")
-    ax.set_zlabel("z_b (m)")
-    ax.set_title(title)
-    ax.legend(fontsize=8, loc="upper left")
+    P = np.vstack([module_poses(chain, q)[:, :3, 3] for _, q in configurations] or [np.zeros((1, 3))])
+    half = 0.6 + np.max(np.ptp(P, axis=0)) / 2
+    for k, ((label_, q), color) in enumerate(zip(configurations, itertools.cycle(colors))):
+        ax = fig.add_subplot(rows, cols, k + 1, projection="3d")
+        _draw_chain(ax, chain, q, color=color, task_modules=set(task_modules))
+        centre = module_poses(chain, q)[:, :3, 3].mean(axis=0)
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] - half, centre[1] + half)
+        ax.set_zlim(centre[2] - half, centre[2] + half)
+        ax.set_box_aspect((1, 1, 1))
+        ax.set_xlabel("x_b (m)", fontsize=8)
+        ax.set_ylabel("y_b (m)", fontsize=8)
+        ax.set_zlabel("z_b (m)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.set_title(label_, fontsize=9, color=color)
+    fig.suptitle(f"{title} (one panel each, one scale)", fontsize=11)
+    handles = [Line2D([], [], color="0.2", lw=2.2, label="bold cube: task module"),
+               Line2D([], [], color="0.2", lw=0.6, label="thin cube: other module")]
+    fig.legend(handles=handles, loc="lower center", ncol=2, fontsize=8, frameon=False)
+    fig.subplots_adjust(left=0.02, right=0.96, top=0.9, bottom=0.06, wspace=0.1, hspace=0.15)
     return fig
 
 

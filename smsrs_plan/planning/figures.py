@@ -9,6 +9,7 @@ from __future__ import annotations
 import io
 import math
 
+import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -222,6 +223,14 @@ def _joint_groups(chain: Chain, side: str) -> list[tuple[str, list[int]]]:
 
 
 _JOINT_STYLES = ("-", "--", ":", "-.")
+
+
+def _joint_colour(module: int, joint: int):
+    """One hue per module (tab20c's blue, orange, green, purple groups), one shade per joint of
+    it, darkest first: every joint of a side its own colour, a module's joints of one hue."""
+    if module < 4 and joint < 3:
+        return matplotlib.colormaps["tab20c"].colors[4 * module + joint]
+    return f"C{(4 + 3 * module + joint) % 10}"
 _MIN_SPAN = {"q": 2.0, "qd": 1.0, "qdd": 0.5}  # deg, deg/s, deg/s²: the smallest y span drawn
 
 
@@ -248,7 +257,7 @@ def trajectory_figure(res: PlanResult) -> Figure:
             top = top or ax
             for g, (module, ks) in enumerate(groups):
                 for n, k in enumerate(ks):
-                    ax.plot(tr.t_s, values[:, k], color="0.4" if still else f"C{g % 10}", lw=1.4,
+                    ax.plot(tr.t_s, values[:, k], color="0.4" if still else _joint_colour(g, n), lw=1.4,
                             ls=_JOINT_STYLES[n % len(_JOINT_STYLES)], label=f"{names[k]} ({module})")
             if limit is not None and joints:
                 for sign in (1, -1):
@@ -289,8 +298,8 @@ def trajectory_figure(res: PlanResult) -> Figure:
     segs = len(tr.segment_durations_s)
     fig.suptitle(f"{res.start.name} -> {res.goal.name}: {tr.duration_s:.2f} s, {segs} segment"
                  f"{'s' if segs != 1 else ''}, sampled every {tr.dt_s:g} s", fontsize=14)
-    fig.text(0.5, 0.945, "colour: the module the joints lead to; line style: its 1st, 2nd, 3rd "
-             "joint; dashed grey: ± velocity and acceleration limits", ha="center", fontsize=9,
+    fig.text(0.5, 0.945, "hue: the module the joints lead to; shade and line style: its 1st, 2nd, "
+             "3rd joint; dashed grey: ± velocity and acceleration limits", ha="center", fontsize=9,
              color="0.3")
     fig.subplots_adjust(left=0.06, right=0.985, top=0.91, bottom=0.055, hspace=0.42, wspace=0.16)
     return fig

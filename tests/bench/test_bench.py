@@ -129,3 +129,35 @@ def test_equal_evaluations_bind_for_shcp_and_abc(tmp_path):
     rows = {r["algorithm"]: r for r in _csv_rows(out / "runs.csv")}
     assert int(rows["shcp"]["evaluations"]) == int(rows["abc"]["evaluations"]) == 2000
     assert int(rows["ipopt"]["evaluations"]) == 0
+
+
+def _history(f, algorithm):
+    f = np.asarray(f, float)
+    return {"best_f": f, "nfev": np.arange(1, f.size + 1) * 40, "algorithm": np.array(algorithm)}
+
+
+def test_segments_figure_with_pso_and_cma_beside_shcp():
+    from smsrs_plan.bench.figures import segments_figure
+
+    f = np.geomspace(1.0, 1e-6, 30)
+    histories = {("shcp", 0): _history(f, ["pso"] * 10 + ["cma"] * 10 + ["pso"] * 10),
+                 ("pso", 0): _history(f * 2, ["pso"] * 30), ("cma", 0): _history(f * 3, ["cma"] * 30)}
+    ax = segments_figure(histories, case="c").axes[0]
+    assert "shaded: CMA-ES, 1 segment" in ax.get_title()
+    assert {t.get_text() for t in ax.get_legend().get_texts()} >= {"SHCP", "LIW-PSO", "CMA-ES",
+                                                                   "SHCP runs CMA-ES"}
+    histories[("shcp", 0)] = _history(f, ["pso"] * 30)  # never switched: nothing is shaded
+    ax = segments_figure(histories, case="c").axes[0]
+    assert "no CMA-ES segment" in ax.get_title() and "shaded" not in ax.get_title()
+
+
+def test_configurations_figure_one_panel_each_with_a_key(chain):
+    from smsrs_plan.bench.figures import configurations_figure
+
+    q = np.zeros(chain.n_joints)
+    fig = configurations_figure(chain, [("one", q), ("same", q), ("other", q + 0.2)], title="t",
+                                task_modules={"a4"})
+    assert len(fig.axes) == 3  # equal solutions no longer hide one another
+    assert len({tuple(np.ptp(ax.get_xlim3d()) for _ in range(1)) for ax in fig.axes}) == 1
+    key = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert any("bold" in t and "task" in t for t in key)

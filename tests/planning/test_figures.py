@@ -1,0 +1,65 @@
+"""What the plan's figures show: a side at rest is not noise, both 3D panels share a scale,
+velocity and acceleration are drawn, position-only targets have no frames."""
+
+import json
+
+import numpy as np
+import pytest
+from matplotlib.colors import to_rgb
+
+from smsrs_plan.planning.figures import configuration_figure, trajectory_figure
+from smsrs_plan.planning.pipeline import plan
+
+
+@pytest.fixture(scope="module")
+def side_a_only(tmp_path_factory):
+    goal = tmp_path_factory.mktemp("fig") / "bent_a.json"
+    q = [0.0] * 24
+    q[0], q[4] = 20.0, 10.0
+    goal.write_text(json.dumps({"chain": "smsrs9", "q_deg": q}))
+    return plan("current", goal)
+
+
+def test_a_side_at_rest_is_drawn_on_a_fixed_span_and_says_so(side_a_only):
+    fig = trajectory_figure(side_a_only)
+    titles = [ax.get_title() for ax in fig.axes]
+    assert "side a" in titles and "side b: does not move" in titles
+    for ax in fig.axes:
+        if ax.get_ylabel().startswith("side b"):
+            lo, hi = ax.get_ylim()
+            assert hi - lo >= 0.5  # not autoscaled to the rounding noise of a joint at rest
+
+
+def test_angle_velocity_and_acceleration_panels_for_each_side(side_a_only):
+    labels = {ax.get_ylabel() for ax in trajectory_figure(side_a_only).axes}
+    for side in "ab":
+        assert {f"side {side} angle (deg)", f"side {side} velocity (deg/s)",
+                f"side {side} acceleration (deg/s²)"} <= labels
+    assert "clearance (mm)" in labels
+
+
+def test_twelve_joints_of_a_side_have_twelve_colours(side_a_only):
+    ax = next(a for a in trajectory_figure(side_a_only).axes if a.get_ylabel() == "side a angle (deg)")
+    colours = {tuple(np.round(to_rgb(line.get_color()), 6)) for line in ax.get_lines()
+               if line.get_label().startswith("qa")}
+    assert len(colours) == 12
+
+
+def test_start_and_goal_panels_have_one_scale(side_a_only):
+    fig = configuration_figure(side_a_only)
+    spans = [[np.ptp(getattr(ax, f"get_{a}lim")()) for a in "xyz"] for ax in fig.axes]
+    np.testing.assert_allclose(spans[0], spans[1])
+
+
+def test_position_task_draws_target_points_not_frames(tmp_path):
+    case = tmp_path / "pos.toml"
+    case.write_text('name = "pos"\nchain = "smsrs9"\nerror = "position"\n'
+                    '[[targets]]\nmodule = "a4"\nT_inertial_m = [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]\n'
+                    '[[targets]]\nmodule = "b4"\n'
+                    'T_inertial_m = [[1,0,0,1.5],[0,1,0,-1.0],[0,0,1,0.8],[0,0,0,1]]\n')
+    res = plan("current", case, iterations=150)
+    goal = configuration_figure(res).axes[1]
+    assert not [l for l in goal.get_lines() if l.get_linestyle() == "--"]  # no dashed target frame
+    assert len(goal.collections) > 9  # the 9 cubes and the target crosses
+    legend = [t.get_text() for t in configuration_figure(res).legends[0].get_texts()]
+    assert any("target position" in t for t in legend) and not any("frame" in t for t in legend)
