@@ -31,7 +31,7 @@ from matplotlib.patches import Patch
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from ..model.kinematics import kinematics, module_pairs, module_poses, pair_clearances_m
-from .figures import _AXIS_COLOUR, _SIDE_COLOUR, _chain_order, _cube_faces
+from .figures import AXIS_COLOUR, SIDE_COLOUR, chain_order, cube_faces
 from .pipeline import PlanResult
 
 __all__ = ["FPS", "MAX_FRAMES", "SIZE_PX", "frame_samples", "closest_moving_pairs", "animation_file", "write_animation"]
@@ -143,16 +143,16 @@ def animation_file(res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRA
     # no panes, grid or tick labels (their text was most of a frame's drawing time): the base
     # frame's axes, 1 m long, give the orientation and the scale
     ax.set_axis_off()
-    for k, (axis, colour) in enumerate(zip("xyz", _AXIS_COLOUR)):
+    for k, (axis, colour) in enumerate(zip("xyz", AXIS_COLOUR)):
         tip = np.eye(3)[k]
         ax.plot(*np.c_[np.zeros(3), tip], color=colour, lw=1.2)
         ax.text(*(1.12 * tip), f"{axis}_b", color=colour, fontsize=8, ha="center")
 
-    order = _chain_order(chain)
+    order = chain_order(chain)
     edges = [2 * m.radius_m / math.sqrt(3) for m in chain.modules]
     cubes = []
     for i, m in enumerate(chain.modules):
-        poly = Poly3DCollection(_cube_faces(poses[0, i], edges[i]), facecolor=_SIDE_COLOUR[m.side],
+        poly = Poly3DCollection(cube_faces(poses[0, i], edges[i]), facecolor=SIDE_COLOUR[m.side],
                                 edgecolor="0.15", linewidths=0.5, alpha=0.45)
         ax.add_collection3d(poly)
         cubes.append(poly)
@@ -165,7 +165,7 @@ def animation_file(res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRA
     corner = fig.text(0.02, 0.945, "", fontsize=10, family="monospace", va="top")
     speed = "real time" if stride * tr.dt_s * fps <= 1 + 1e-9 else f"x{stride * tr.dt_s * fps:g} speed"
     fig.text(0.98, 0.945, speed, fontsize=9, ha="right", va="top", color="0.3")
-    fig.legend(handles=[Patch(facecolor=_SIDE_COLOUR[s], alpha=0.5, edgecolor="0.15", label=lab)
+    fig.legend(handles=[Patch(facecolor=SIDE_COLOUR[s], alpha=0.5, edgecolor="0.15", label=lab)
                         for s, lab in (("base", "base"), ("a", "side a"), ("b", "side b"))]
                + [Line2D([], [], color="tab:red", lw=2.2,
                          label="closest pair that moves relative to each other"),
@@ -176,7 +176,7 @@ def animation_file(res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRA
     def draw(f: int):
         T = poses[f]
         for i, poly in enumerate(cubes):
-            poly.set_verts(_cube_faces(T[i], edges[i]))
+            poly.set_verts(cube_faces(T[i], edges[i]))
         line.set_data_3d(*T[order, :3, 3].T)
         i, j = pairs[k_pair[f]]
         pi, pj = T[i, :3, 3], T[j, :3, 3]

@@ -22,13 +22,13 @@ from ..model.kinematics import module_poses
 from .pipeline import PlanResult
 
 __all__ = ["configuration_figure", "trajectory_figure", "png_bytes", "CONFIGURATION_SIZE_PX",
-           "TRAJECTORY_SIZE_PX"]
+           "TRAJECTORY_SIZE_PX", "SIDE_COLOUR", "AXIS_COLOUR", "cube_faces", "chain_order"]
 
 DPI = 100
 CONFIGURATION_SIZE_PX = (1600, 800)  # width, height
 TRAJECTORY_SIZE_PX = (1400, 1000)
-_SIDE_COLOUR = {"base": "0.45", "a": "tab:blue", "b": "tab:orange"}
-_AXIS_COLOUR = ("tab:red", "tab:green", "tab:blue")
+SIDE_COLOUR = {"base": "0.45", "a": "tab:blue", "b": "tab:orange"}
+AXIS_COLOUR = ("tab:red", "tab:green", "tab:blue")
 
 
 def png_bytes(fig: Figure) -> bytes:
@@ -39,7 +39,8 @@ def png_bytes(fig: Figure) -> bytes:
     return buf.getvalue()
 
 
-def _cube_faces(T: np.ndarray, edge_m: float) -> list[np.ndarray]:
+def cube_faces(T: np.ndarray, edge_m: float) -> list[np.ndarray]:
+    """The six faces (4 corners each, in Σ_b) of a cube of edge ``edge_m`` at pose ``T``."""
     h = edge_m / 2
     corners = np.array([[x, y, z] for x in (-h, h) for y in (-h, h) for z in (-h, h)])
     world = corners @ T[:3, :3].T + T[:3, 3]
@@ -47,7 +48,7 @@ def _cube_faces(T: np.ndarray, edge_m: float) -> list[np.ndarray]:
     return [world[list(f)] for f in faces]
 
 
-def _chain_order(chain: Chain) -> list[int]:
+def chain_order(chain: Chain) -> list[int]:
     """Module indices from the outer end of side b, through the base, to the outer end of side a."""
     b = sorted((i for i, m in enumerate(chain.modules) if m.side == "b"),
                key=lambda i: -chain.modules[i].link)
@@ -60,7 +61,7 @@ def _chain_order(chain: Chain) -> list[int]:
 def _frame(ax, T: np.ndarray, length_m: float, *, dashed: bool, width: float) -> None:
     for k in range(3):
         tip = T[:3, 3] + length_m * T[:3, k]
-        ax.plot(*np.c_[T[:3, 3], tip], color=_AXIS_COLOUR[k], lw=width,
+        ax.plot(*np.c_[T[:3, 3], tip], color=AXIS_COLOUR[k], lw=width,
                 ls="--" if dashed else "-")
 
 
@@ -68,13 +69,13 @@ def _draw_configuration(ax, chain: Chain, T: np.ndarray, title: str, task_module
                         *, frames: bool) -> list[tuple[np.ndarray, str, dict]]:
     """Cubes and chain line; task modules' frames when ``frames``. Returns the labels to place:
     (3D anchor, text, text options)."""
-    order = _chain_order(chain)
+    order = chain_order(chain)
     centres = T[:, :3, 3]
     ax.plot(*centres[order].T, color="0.2", lw=1.5, zorder=1)
     labels = []
     for i, m in enumerate(chain.modules):
         edge = 2 * m.radius_m / math.sqrt(3)
-        poly = Poly3DCollection(_cube_faces(T[i], edge), facecolor=_SIDE_COLOUR[m.side],
+        poly = Poly3DCollection(cube_faces(T[i], edge), facecolor=SIDE_COLOUR[m.side],
                                 edgecolor="0.15", linewidths=0.6, alpha=0.35)
         ax.add_collection3d(poly)
         labels.append((centres[i], m.name,
@@ -185,14 +186,14 @@ def configuration_figure(res: PlanResult) -> Figure:
             getattr(ax, f"set_{axis}label")(f"{axis} (m, base frame)")
         ax.set_box_aspect((1, 1, 1))
         ax.view_init(elev=22, azim=-60)
-    handles = [Patch(facecolor=_SIDE_COLOUR[s], alpha=0.5, edgecolor="0.15", label=lab)
+    handles = [Patch(facecolor=SIDE_COLOUR[s], alpha=0.5, edgecolor="0.15", label=lab)
                for s, lab in (("base", "base module"), ("a", "side a modules"), ("b", "side b modules"))]
     handles += [Line2D([], [], color="0.2", lw=1.5, label="chain (module centres)")]
     if targets and position_only:
         handles += [Line2D([], [], color="k", marker="x", ls="", markersize=9, mew=2,
                            label="task target position (bold label: task module)")]
     elif targets:
-        handles += [Line2D([], [], color=_AXIS_COLOUR[k], lw=2, label=f"task module frame {a}-axis")
+        handles += [Line2D([], [], color=AXIS_COLOUR[k], lw=2, label=f"task module frame {a}-axis")
                     for k, a in enumerate("xyz")]
         handles += [Line2D([], [], color="0.3", lw=1.5, ls="--",
                            label="task target frame (dashed; on the achieved one when met)")]

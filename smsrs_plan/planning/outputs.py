@@ -23,23 +23,33 @@ import numpy as np
 from ..model.files import write_atomic
 from .pipeline import PlanResult
 
-__all__ = ["trajectory_csv", "plan_document", "package_versions", "write_plan_files", "PLAN_FILES"]
+__all__ = ["CSV_COLUMNS", "trajectory_csv", "plan_document", "package_versions", "write_plan_files", "PLAN_FILES"]
 
 PLAN_FILES = ("trajectory.csv", "configuration.png", "trajectory.png", "plan.json")  # plan.json last
 _PACKAGES = ("smsrs-plan", "numpy", "scipy", "casadi", "cma", "ruckig", "matplotlib")
 
 
+CSV_COLUMNS = (("q_deg", "q_rad"), ("qd_deg_s", "qd_rad_s"), ("qdd_deg_s2", "qdd_rad_s2"),
+               ("qddd_deg_s3", "qddd_rad_s3"))
+
+
 def trajectory_csv(res: PlanResult) -> str:
-    """``t_s``, then per joint ``<joint>_q_deg``, ``<joint>_qd_deg_s``, ``<joint>_qdd_deg_s2``."""
+    """``t_s``, then per joint ``<joint>_q_deg``, ``_qd_deg_s``, ``_qdd_deg_s2``, ``_qddd_deg_s3``.
+
+    One row per sample of the regular grid (``t_s = k·dt``; the last row is at rest on the goal,
+    up to one period after the motion ends). Numbers are written in Python's shortest form that
+    reads back to the same double (``0.1``, not ``0.10000000000000001``).
+    """
     tr = res.trajectory
     names = res.chain.joint_names
-    header = ["t_s"] + [f"{j}_{col}" for j in names for col in ("q_deg", "qd_deg_s", "qdd_deg_s2")]
-    stacked = np.stack([np.degrees(tr.q_rad), np.degrees(tr.qd_rad_s), np.degrees(tr.qdd_rad_s2)],
+    header = ["t_s"] + [f"{j}_{col}" for j in names for col, _ in CSV_COLUMNS]
+    stacked = np.stack([np.degrees(tr[attr]) for _, attr in CSV_COLUMNS],
                        axis=2).reshape(tr.t_s.size, -1)
     table = np.column_stack([tr.t_s, stacked])
     out = io.StringIO()
     out.write(",".join(header) + "\n")
-    np.savetxt(out, table, delimiter=",", fmt="%.17g")
+    for row in table.tolist():
+        out.write(",".join(map(repr, row)) + "\n")
     return out.getvalue()
 
 
@@ -113,6 +123,16 @@ def plan_document(res: PlanResult) -> dict:
             "jerk_max_deg_s3": _deg(chain.jerk_max_rad_s3),
         },
         "chain": {"name": chain.name, "source": chain.source},
+        "units_and_frames": {
+            "angles": "degrees; joint-vector order of joint_names (side a from the base outward, "
+                      "then side b)",
+            "ik.pairs": "errors of the pose of module `to` relative to module `from`: position "
+                        "error (m) of the relative position expressed in the frame of `from`, "
+                        "attitude error (deg) of the relative rotation",
+            "poses": "module poses and clearances in the base module's frame",
+            "trajectory.csv": "t_s (s) on a regular grid of dt_s, then per joint q_deg, qd_deg_s, "
+                              "qdd_deg_s2, qddd_deg_s3; the last row is at rest on the goal",
+        },
         "seed": res.seed, "method": res.method, "iterations": res.iterations,
         "timing_s": res.timing_s,
         "versions": package_versions(),

@@ -18,14 +18,18 @@ from scipy.optimize import OptimizeResult
 
 from ..model.chain import Chain
 
-__all__ = ["TrajectoryResult", "segment", "plan_trajectory"]
+__all__ = ["TrajectoryResult", "segment", "jerk_at", "plan_trajectory"]
 
 
 class TrajectoryResult(OptimizeResult):
     """A sampled joint trajectory through waypoints.
 
-    - ``t_s`` (N,): sample times, seconds: ``0, dt, 2·dt, ...`` and the final time
-    - ``q_rad``, ``qd_rad_s``, ``qdd_rad_s2`` (N, n_joints): position, velocity, acceleration
+    - ``t_s`` (N,): sample times, seconds: ``k·dt`` for k = 0 .. ⌈duration / dt⌉, a regular
+      grid (rounded to 1e-12 s so that 0.3 is 0.3); the last sample is the first at or after the
+      end of the motion, where the chain is at rest on the last waypoint
+    - ``q_rad``, ``qd_rad_s``, ``qdd_rad_s2``, ``qddd_rad_s3`` (N, n_joints): position, velocity,
+      acceleration, jerk (ruckig's profiles are piecewise constant in jerk; at a switch the
+      sample takes the phase that starts there)
     - ``duration_s``; ``segment_durations_s`` (one per segment); ``segment_start_s``
     - ``waypoints_rad`` (K, n_joints); ``dt_s``
     - ``independent_min_durations_s`` (per segment, per joint): the time-optimal duration of each
@@ -61,12 +65,35 @@ def segment(q0_rad: np.ndarray, q1_rad: np.ndarray, *, velocity_max_rad_s: np.nd
     return traj
 
 
+def jerk_at(traj: Trajectory, t_s: float) -> np.ndarray:
+    """The jerk (per joint) of a ruckig trajectory at time ``t_s`` from its start: the constant
+    jerk of the profile phase that holds there (its brake phases first), 0 outside the motion."""
+    out = np.zeros(traj.degrees_of_freedom)
+    if not 0.0 <= t_s < traj.duration:
+        return out
+    for k, profile in enumerate(traj.profiles[0]):  # one section: no intermediate waypoints
+        t = t_s
+        brake = profile.brake
+        if brake.duration > 0:
+            if t < brake.duration:
+                ends = np.cumsum(brake.t)
+                out[k] = brake.j[min(int(np.searchsorted(ends, t, side="right")), len(ends) - 1)]
+                continue
+            t -= brake.duration
+        ends = np.cumsum(profile.t)
+        phase = int(np.searchsorted(ends, t, side="right"))
+        out[k] = profile.j[phase] if phase < len(profile.j) else 0.0
+    return out
+
+
 def plan_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: float = 0.1) -> TrajectoryResult:
     """Rest-to-rest ruckig segments through ``waypoints_rad`` (K, n_joints), sampled every ``dt_s``.
 
-    The limits are the chain's per-joint velocity, acceleration and jerk limits. The first sample
-    is the first waypoint and the last sample the last waypoint, exactly (ruckig reaches them to
-    rounding; the end points are set to the waypoints' values).
+    The limits are the chain's per-joint velocity, acceleration and jerk limits. The samples lie
+    on a regular grid of period ``dt_s``; the first sample is the first waypoint and the last
+    sample the last waypoint, at rest, exactly (ruckig reaches them to rounding; the end points
+    are set to the waypoints' values). When the duration is not a whole number of periods the
+    last sample lies up to one period after the end of the motion, still at rest there.
     """
     if not dt_s > 0:
         raise ValueError(f"dt_s must be positive, not {dt_s}")
@@ -77,23 +104,22 @@ def plan_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: float = 0.
     durations = np.array([tr.duration for tr in trajs])
     starts = np.r_[0.0, np.cumsum(durations)[:-1]] if trajs else np.zeros(0)
     total = float(durations.sum())
-    n_steps = int(np.floor(total / dt_s + 1e-9))
-    t = np.arange(n_steps + 1) * dt_s
-    if total - t[-1] > 1e-9 * max(1.0, total):
-        t = np.r_[t, total]
+    n_steps = int(np.ceil(total / dt_s - 1e-9))
+    t = np.round(np.arange(n_steps + 1) * dt_s, 12)
     n = W.shape[1]
-    Q, V, A = (np.empty((t.size, n)) for _ in range(3))
+    Q, V, A, J = (np.zeros((t.size, n)) for _ in range(4))
     for i, ti in enumerate(t):
-        if not trajs:
-            Q[i], V[i], A[i] = W[0], 0.0, 0.0
+        if not trajs or ti >= total:  # before any motion, or at rest after the end
+            Q[i] = W[-1] if trajs else W[0]
             continue
         k = min(int(np.searchsorted(starts, ti, side="right")) - 1, len(trajs) - 1)
         p, v, a = trajs[k].at_time(min(ti - starts[k], durations[k]))
         Q[i], V[i], A[i] = p, v, a
+        J[i] = jerk_at(trajs[k], ti - starts[k])
     Q[0], V[0], A[0] = W[0], 0.0, 0.0
-    Q[-1], V[-1], A[-1] = W[-1], 0.0, 0.0
+    Q[-1], V[-1], A[-1], J[-1] = W[-1], 0.0, 0.0, 0.0
     return TrajectoryResult(
-        t_s=t, q_rad=Q, qd_rad_s=V, qdd_rad_s2=A, duration_s=total,
+        t_s=t, q_rad=Q, qd_rad_s=V, qdd_rad_s2=A, qddd_rad_s3=J, duration_s=total,
         segment_durations_s=durations.tolist(), segment_start_s=starts.tolist(),
         waypoints_rad=W, dt_s=float(dt_s),
         independent_min_durations_s=[list(tr.independent_min_durations) for tr in trajs])

@@ -59,18 +59,26 @@ def test_pngs_are_images_of_the_expected_size(case1_run):
 
 def test_csv_columns_and_values(case1_run, chain):
     _, out = case1_run
+    text = (out / "trajectory.csv").read_text()
     with open(out / "trajectory.csv", newline="") as fh:
         rows = list(csv.reader(fh))
     header, data = rows[0], np.array(rows[1:], dtype=float)
-    assert header[0] == "t_s" and len(header) == 1 + 3 * 24
-    assert header[1:4] == ["qa1_q_deg", "qa1_qd_deg_s", "qa1_qdd_deg_s2"]
-    assert header[-3:] == ["qb12_q_deg", "qb12_qd_deg_s", "qb12_qdd_deg_s2"]
+    assert header[0] == "t_s" and len(header) == 1 + 4 * 24
+    assert header[1:5] == ["qa1_q_deg", "qa1_qd_deg_s", "qa1_qdd_deg_s2", "qa1_qddd_deg_s3"]
+    assert header[-4:] == ["qb12_q_deg", "qb12_qd_deg_s", "qb12_qdd_deg_s2", "qb12_qddd_deg_s3"]
     doc = json.loads((out / "plan.json").read_text())
-    q = data[:, 1::3]
+    q = data[:, 1::4]
     np.testing.assert_array_equal(q[0], doc["start"]["q_deg"])
     np.testing.assert_allclose(q[-1], doc["ik"]["q_deg"], rtol=0, atol=1e-12)
-    assert data[-1, 0] == pytest.approx(doc["duration_s"])
-    assert np.all(np.abs(data[:, 2::3]) <= np.degrees(chain.velocity_max_rad_s) * (1 + 1e-9))
+    assert doc["duration_s"] <= data[-1, 0] < doc["duration_s"] + doc["dt_s"]
+    np.testing.assert_allclose(np.diff(data[:, 0]), doc["dt_s"], rtol=0, atol=1e-12)  # regular
+    assert [r[0] for r in rows[1:5]] == ["0.0", "0.1", "0.2", "0.3"]  # shortest form
+    assert "0.10000000000000001" not in text
+    assert np.all(np.abs(data[:, 2::4]) <= np.degrees(chain.velocity_max_rad_s) * (1 + 1e-9))
+    jerk = data[:, 4::4]
+    assert np.all(np.abs(jerk) <= np.degrees(chain.jerk_max_rad_s3) * (1 + 1e-9))
+    assert np.abs(jerk).max() > 0 and not jerk[-1].any()
+    assert "frame of `from`" in doc["units_and_frames"]["ik.pairs"]
 
 
 def test_plan_json_content(case1_run):

@@ -35,8 +35,26 @@ def test_samples_start_and_end_exactly_at_rest(chain, segment_ends):
     np.testing.assert_array_equal(tr.q_rad[0], q0)
     np.testing.assert_array_equal(tr.q_rad[-1], q1)
     assert not tr.qd_rad_s[0].any() and not tr.qd_rad_s[-1].any()
-    assert tr.t_s[-1] == pytest.approx(tr.duration_s)
-    np.testing.assert_allclose(np.diff(tr.t_s)[:-1], 0.1)
+    assert tr.duration_s <= tr.t_s[-1] < tr.duration_s + 0.1  # the first grid time at the end
+    np.testing.assert_allclose(np.diff(tr.t_s), 0.1, rtol=0, atol=1e-12)  # every step, the last too
+    assert tr.t_s[3] == 0.3 and repr(tr.t_s[1]) == "np.float64(0.1)"  # not 0.30000000000000004
+
+
+def test_jerk_is_ruckigs_and_within_its_limit(chain, segment_ends):
+    q0, q1 = segment_ends
+    dt = 0.01
+    tr = plan_trajectory(np.vstack([q0, q1]), chain, dt_s=dt)
+    jmax = chain.jerk_max_rad_s3
+    assert np.all(np.abs(tr.qddd_rad_s3) <= jmax * (1 + 1e-9))
+    assert np.abs(tr.qddd_rad_s3).max(axis=0).max() == pytest.approx(jmax.max())  # reached
+    # where the jerk is the same at both ends of a step, acceleration changes by jerk * dt
+    same = np.all(tr.qddd_rad_s3[1:] == tr.qddd_rad_s3[:-1], axis=1)
+    moving = tr.t_s[1:] <= tr.duration_s
+    steps = same & moving
+    assert steps.sum() > 0.8 * steps.size * moving.mean()
+    np.testing.assert_allclose((np.diff(tr.qdd_rad_s2, axis=0) / dt)[steps],
+                               tr.qddd_rad_s3[:-1][steps], rtol=0, atol=1e-9)
+    assert not tr.qddd_rad_s3[-1].any()
 
 
 def test_limits_hold_at_every_sample(assert_within_limits, chain, segment_ends):
