@@ -38,7 +38,8 @@ def test_no_module_imports_another_modules_private_names():
 def test_nothing_refers_outside_the_repository():
     files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True,
                            check=True).stdout.split()
-    outside = re.compile(r"\.\./shared|/work/|DESIGN\.md")
+    # built from pieces: the pattern's own text must not match it (this file is tracked too)
+    outside = re.compile("|".join([r"\.\./shared", "/" + "work/", r"DESIGN\.md"]))
     offenders = [f for f in files if (ROOT / f).is_file() and not f.endswith((".png", ".npz"))
                  and outside.search((ROOT / f).read_text(errors="ignore"))]
     assert offenders == []
