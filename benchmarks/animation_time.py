@@ -2,8 +2,9 @@
 
 For `current -> case1` (or --to), each round, interleaved in one process: `plan()` itself (IK,
 nearest solution, motion check, ruckig), the two PNG figures, trajectory.csv + plan.json, and
-the film (animation.gif, or animation.mp4 when ffmpeg is present). Prints the median of
---rounds rounds, the time per frame and the film's time as a multiple of the plan's.
+the film (animation.gif, or animation.mp4 when ffmpeg is present). Then what a user waits for:
+the `smsrs-plan plan` command in a new process, with and without `--no-animation`, alternated.
+Prints the medians of --rounds rounds, the time per frame and the ratios.
 
     .venv/bin/python benchmarks/animation_time.py [--to case1] [--rounds 3]
 
@@ -15,7 +16,9 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -62,6 +65,19 @@ def main() -> None:
     print(f"  animation per frame: {med['animation'] / frames * 1e3:.0f} ms; animation / plan = "
           f"{med['animation'] / med['plan']:.2f}; animation / (plan + figures + files) = "
           f"{med['animation'] / (med['plan'] + med['figures'] + med['csv+json']):.2f}")
+    cli = {"with animation": [], "--no-animation": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(args.rounds):
+            for key, extra in (("with animation", []), ("--no-animation", ["--no-animation"])):
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "smsrs_plan.cli", "plan", "--from", args.from_,
+                                "--to", args.to, "--out", f"{tmp}/{r}-{len(extra)}", "--quiet",
+                                *extra], check=True, capture_output=True)
+                cli[key].append(time.perf_counter() - t0)
+    with_, without = (statistics.median(v) for v in cli.values())
+    print(f"smsrs-plan plan --from {args.from_} --to {args.to} (new process, median of "
+          f"{args.rounds}): {with_:.2f} s with the animation, {without:.2f} s with --no-animation "
+          f"(x{with_ / without:.2f})")
 
 
 if __name__ == "__main__":

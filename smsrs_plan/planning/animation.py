@@ -138,7 +138,7 @@ def animation_file(res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRA
     half = (pts.max(axis=0) - pts.min(axis=0)).max() / 2 + 0.5
     for axis, c in zip("xyz", centre):
         getattr(ax, f"set_{axis}lim")(c - half, c + half)
-    ax.set_box_aspect((1, 1, 1), zoom=1.45)
+    ax.set_box_aspect((1, 1, 1), zoom=1.75)
     ax.view_init(elev=22, azim=-60)
     # no panes, grid or tick labels (their text was most of a frame's drawing time): the base
     # frame's axes, 1 m long, give the orientation and the scale
