@@ -25,7 +25,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.ticker import LogLocator, NullFormatter
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from ..model.cases import load_case
 from ..model.chain import Chain, load_chain
@@ -55,6 +55,22 @@ def _log10(f: np.ndarray) -> np.ndarray:
     return np.log10(np.maximum(np.asarray(f, float), _FLOOR))
 
 
+def _log_ticks(ax) -> None:
+    """Tick labels of a log x axis that do not collide: the decades when the data span more
+    than about a decade and a half; else 1, 2 and 5 of each decade as plain numbers (matplotlib's
+    own choice labelled every minor tick in powers-of-ten notation, which ran into each other)."""
+    lo, hi = ax.dataLim.intervalx
+    if lo > 0 and np.log10(hi / lo) > 1.5:
+        ax.xaxis.set_major_locator(LogLocator(base=10))
+        ax.xaxis.set_minor_locator(LogLocator(base=10, subs=np.arange(2, 10)))
+        ax.xaxis.set_minor_formatter(NullFormatter())
+    else:
+        ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.0f}"))
+        ax.xaxis.set_minor_locator(LogLocator(base=10, subs=np.arange(2, 10)))
+        ax.xaxis.set_minor_formatter(NullFormatter())
+
+
 def convergence_figure(histories: dict, *, case: str, x: str = "iteration") -> Figure:
     """Fig. 5 for one case: ``x`` is ``"iteration"`` or ``"evaluations"``."""
     best = {a: h for a, h in best_runs(histories).items() if "+" not in a}  # + IPOPT: same curve
@@ -79,10 +95,7 @@ def convergence_figure(histories: dict, *, case: str, x: str = "iteration") -> F
             ax.set_xlabel("iteration")
         else:  # populations differ by up to 20x (CMA-ES 13, DE 240): a log axis shows them all
             ax.set_xscale("log")
-            # labels on the decades only (the minor ticks' labels collided)
-            ax.xaxis.set_major_locator(LogLocator(base=10))
-            ax.xaxis.set_minor_locator(LogLocator(base=10, subs=np.arange(2, 10)))
-            ax.xaxis.set_minor_formatter(NullFormatter())
+            _log_ticks(ax)
             ax.set_xlabel("fitness evaluations (log scale)")
         ax.set_ylabel("log10 best fitness")
         ax.set_title(f"{case}: {title}")

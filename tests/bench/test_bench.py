@@ -161,3 +161,24 @@ def test_configurations_figure_one_panel_each_with_a_key(chain):
     assert len({tuple(np.ptp(ax.get_xlim3d()) for _ in range(1)) for ax in fig.axes}) == 1
     key = [t.get_text() for t in fig.legends[0].get_texts()]
     assert any("bold" in t and "task" in t for t in key)
+
+
+@pytest.mark.parametrize("n0, pop", [(1000, 40), (10, 400)])  # under a decade; four decades
+def test_log_axis_tick_labels_do_not_overlap(n0, pop):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from smsrs_plan.bench.figures import convergence_figure
+
+    f = np.geomspace(1.0, 1e-3, 60)
+    h = {("shcp", 0): {"best_f": f, "nfev": n0 + np.arange(60) * pop,
+                       "algorithm": np.array(["pso"] * 60)}}
+    fig = convergence_figure(h, case="c", x="evaluations")
+    FigureCanvasAgg(fig).draw()
+    renderer = fig.canvas.get_renderer()
+    ax = fig.axes[0]
+    lo, hi = ax.get_xlim()
+    boxes = [t.get_window_extent(renderer) for t in ax.get_xticklabels(which="both")
+             if t.get_text() and lo <= t.get_position()[0] <= hi]
+    assert len(boxes) >= 2  # the axis is labelled at all
+    boxes.sort(key=lambda b: b.x0)
+    assert all(a.x1 < b.x0 for a, b in zip(boxes, boxes[1:]))
