@@ -31,7 +31,8 @@ from matplotlib.patches import Patch
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from ..model.kinematics import kinematics, module_pairs, module_poses, pair_clearances_m
-from .figures import AXIS_COLOUR, SIDE_COLOUR, chain_order, cube_faces
+from .figures import (AXIS_COLOUR, SIDE_COLOUR, chain_order, cube_faces, screen_positions,
+                      spread_labels)
 from .pipeline import PlanResult
 
 __all__ = ["FPS", "MAX_FRAMES", "SIZE_PX", "frame_samples", "closest_moving_pairs", "animation_file", "write_animation"]
@@ -158,8 +159,8 @@ def animation_file(res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRA
         cubes.append(poly)
     (line,) = ax.plot(*poses[0, order, :3, 3].T, color="0.2", lw=1.2)
     (gap,) = ax.plot([], [], [], color="tab:red", lw=2.6)
-    labels = [ax.text(0, 0, 0, m.name, fontsize=8, ha="center", va="bottom")
-              for m in chain.modules]
+    labels = [ax.text2D(0, 0, m.name, fontsize=8, ha="left", va="center", transform=None)
+              for m in chain.modules]  # placed per frame in display px, pushed apart on screen
     fig.suptitle(f"{res.start.name} -> {res.goal.name} on {chain.name}: "
                  f"{tr.duration_s:.2f} s", fontsize=12, y=0.985)
     corner = fig.text(0.02, 0.945, "", fontsize=10, family="monospace", va="top")
@@ -181,8 +182,10 @@ def animation_file(res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRA
         i, j = pairs[k_pair[f]]
         pi, pj = T[i, :3, 3], T[j, :3, 3]
         gap.set_data_3d(*np.c_[pi, pj])
+        at = spread_labels(screen_positions(ax, T[:, :3, 3]) + np.array([30.0, 0.0]),
+                           gap_px=(22.0, 12.0))
         for k, text in enumerate(labels):
-            text.set_position_3d(T[k, :3, 3] + np.array([0.0, 0.0, 0.75 * edges[k]]))
+            text.set_position(at[k])
             text.set_color("tab:red" if k in (i, j) else "0.1")
         corner.set_text(f"t = {t[f]:5.2f} s\nclosest moving pair {names[i]}-{names[j]}: "
                         f"{clearance[f] * 1e3:7.1f} mm")

@@ -22,7 +22,8 @@ from ..model.kinematics import module_poses
 from .pipeline import PlanResult
 
 __all__ = ["configuration_figure", "trajectory_figure", "png_bytes", "CONFIGURATION_SIZE_PX",
-           "TRAJECTORY_SIZE_PX", "SIDE_COLOUR", "AXIS_COLOUR", "cube_faces", "chain_order"]
+           "TRAJECTORY_SIZE_PX", "SIDE_COLOUR", "AXIS_COLOUR", "cube_faces", "chain_order",
+           "screen_positions", "spread_labels"]
 
 DPI = 100
 CONFIGURATION_SIZE_PX = (1600, 800)  # width, height
@@ -86,26 +87,22 @@ def _draw_configuration(ax, chain: Chain, T: np.ndarray, title: str, task_module
     return labels
 
 
-def _place_labels(fig: Figure, ax, labels: list[tuple[np.ndarray, str, dict]], *,
-                  shift_px: float = 24.0, gap_px: tuple[float, float] = (34.0, 18.0)) -> None:
-    """Write ``labels`` just right of their 3D anchors (over the cubes), pushed apart on screen where they would
-    overlap (two modules one behind the other), with a thin leader line when moved.
-
-    Needs the figure's final size and the axes' limits and view: it projects the anchors with
-    the projection of a first draw, then places 2D texts in axes coordinates.
-    """
+def screen_positions(ax, xyz_m: np.ndarray) -> np.ndarray:
+    """Display coordinates (px) of 3D points (n, 3) on a 3D axes already drawn once (``ax.M``)."""
     from mpl_toolkits.mplot3d import proj3d
 
-    if not labels:
-        return
-    FigureCanvasAgg(fig)
-    fig.canvas.draw()  # sets ax.M, the projection
-    xyz = np.array([a for a, _, _ in labels], float)
-    px, py, _ = proj3d.proj_transform(xyz[:, 0], xyz[:, 1], xyz[:, 2], ax.M)
-    anchor = ax.transData.transform(np.c_[px, py])
-    pos = anchor + np.array([shift_px, 0.0])
-    scale = np.array(gap_px)
-    for _ in range(200):  # push overlapping labels apart, in units of a label's size
+    px, py, _ = proj3d.proj_transform(xyz_m[:, 0], xyz_m[:, 1], xyz_m[:, 2], ax.M)
+    return ax.transData.transform(np.c_[px, py])
+
+
+def spread_labels(pos_px: np.ndarray, *, gap_px: tuple[float, float] = (34.0, 18.0),
+                  rounds: int = 200) -> np.ndarray:
+    """Label positions (n, 2, display px) pushed apart until no two are closer than a label's
+    size ``gap_px`` (width, height): each overlapping pair moves apart along the line joining
+    them (straight up and down when they coincide)."""
+    pos = np.array(pos_px, float)
+    scale = np.array(gap_px, float)
+    for _ in range(rounds):
         moved = False
         for i in range(len(pos)):
             for j in range(i + 1, len(pos)):
@@ -119,6 +116,23 @@ def _place_labels(fig: Figure, ax, labels: list[tuple[np.ndarray, str, dict]], *
                     moved = True
         if not moved:
             break
+    return pos
+
+
+def _place_labels(fig: Figure, ax, labels: list[tuple[np.ndarray, str, dict]], *,
+                  shift_px: float = 24.0, gap_px: tuple[float, float] = (34.0, 18.0)) -> None:
+    """Write ``labels`` just right of their 3D anchors (over the cubes), pushed apart on screen where they would
+    overlap (two modules one behind the other), with a thin leader line when moved.
+
+    Needs the figure's final size and the axes' limits and view: it projects the anchors with
+    the projection of a first draw, then places 2D texts in axes coordinates.
+    """
+    if not labels:
+        return
+    FigureCanvasAgg(fig)
+    fig.canvas.draw()  # sets ax.M, the projection
+    anchor = screen_positions(ax, np.array([a for a, _, _ in labels], float))
+    pos = spread_labels(anchor + np.array([shift_px, 0.0]), gap_px=gap_px)
     to_axes = ax.transAxes.inverted()
     for (_, text, options), a, p in zip(labels, anchor, pos):
         pa, aa = to_axes.transform(p), to_axes.transform(a)
