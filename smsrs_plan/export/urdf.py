@@ -55,19 +55,30 @@ def cube_edge_m(module: Module) -> float:
     return 2.0 * module.radius_m / math.sqrt(3.0)
 
 
+def _default_inertial(module: Module) -> tuple[float, np.ndarray, np.ndarray]:
+    edge = cube_edge_m(module)
+    return DEFAULT_MASS_KG, np.eye(3) * DEFAULT_MASS_KG * edge ** 2 / 6.0, np.zeros(3)
+
+
 def module_inertial(module: Module) -> tuple[float, np.ndarray, np.ndarray, bool]:
     """``(mass_kg, inertia_kg_m2 (3, 3) about the COM in the module frame, com_offset_m (3,),
-    given)``: the module's own mass properties, or (``given`` False) the default uniform cube."""
+    given)``: the module's mass properties (``mass_kg``, ``inertia_kg_m2``, ``com_offset_m``),
+    or the default uniform cube where it has none; ``given`` is False when the values are the
+    default cube's (a Module that fills in that default itself counts as not given)."""
+    default = _default_inertial(module)
     mass = getattr(module, "mass_kg", None)
     if mass is None:
-        edge = cube_edge_m(module)
-        return (DEFAULT_MASS_KG, np.eye(3) * DEFAULT_MASS_KG * edge ** 2 / 6.0, np.zeros(3), False)
-    inertia = np.asarray(getattr(module, "inertia_kg_m2", None), float)
+        return (*default, False)
+    inertia = getattr(module, "inertia_kg_m2", None)
+    inertia = default[1] if inertia is None else np.asarray(inertia, float)
     if inertia.shape == (3,):
         inertia = np.diag(inertia)
     com = getattr(module, "com_offset_m", None)
     com = np.zeros(3) if com is None else np.asarray(com, float).reshape(3)
-    return float(mass), inertia.reshape(3, 3), com, True
+    inertia = inertia.reshape(3, 3)
+    given = not (float(mass) == default[0] and np.allclose(inertia, default[1], rtol=1e-12, atol=0)
+                 and not com.any())
+    return float(mass), inertia, com, given
 
 
 def _origin(row: Row) -> np.ndarray:

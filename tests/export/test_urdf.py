@@ -106,3 +106,23 @@ def test_cli_export(tmp_path, capsys):
     assert "no such chain" in capsys.readouterr().err
     assert cli.main(["export", "urdf", "--out", str(tmp_path)]) == 2  # a folder
     assert not (tmp_path / "x").exists()
+
+
+def test_a_module_that_fills_in_the_default_itself_is_said_to_be_the_default():
+    """Issue 9's Module carries the 20 kg cube as its default: the file still says so."""
+    @dataclasses.dataclass(frozen=True)
+    class Defaulted:
+        name: str
+        side: str
+        link: int
+        radius_m: float
+        mass_kg: float = 20.0
+        inertia_kg_m2: object = None
+        com_offset_m: object = None
+
+    chain = load_chain("smsrs9")
+    edge = 2 * chain.modules[0].radius_m / math.sqrt(3)
+    mods = tuple(Defaulted(**dataclasses.asdict(m), inertia_kg_m2=np.eye(3) * 20 * edge ** 2 / 6,
+                           com_offset_m=np.zeros(3)) for m in chain.modules)
+    text = urdf_text(dataclasses.replace(chain, modules=mods))
+    assert "Inertials of 9 module(s) without mass properties" in text
