@@ -126,3 +126,25 @@ def test_a_module_that_fills_in_the_default_itself_is_said_to_be_the_default():
                            com_offset_m=np.zeros(3)) for m in chain.modules)
     text = urdf_text(dataclasses.replace(chain, modules=mods))
     assert "Inertials of 9 module(s) without mass properties" in text
+
+
+def test_pinocchio_reads_the_same_kinematics(exported, tmp_path):
+    """A second consumer, when installed (the 'peers' extra): pinocchio's forward kinematics of
+    the file, joint by joint through its own joint names, matches the module poses to 1e-12."""
+    pin = pytest.importorskip("pinocchio")
+    chain, _ = exported
+    model = pin.buildModelFromUrdf(str(write_urdf(chain, tmp_path / "smsrs9.urdf")))
+    data = model.createData()
+    assert model.nq == chain.n_joints
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        q = rng.uniform(chain.q_min_rad, chain.q_max_rad)
+        qp = np.zeros(model.nq)
+        for name, value in zip(chain.joint_names, q):
+            qp[model.joints[model.getJointId(name)].idx_q] = value
+        pin.forwardKinematics(model, data, qp)
+        pin.updateFramePlacements(model, data)
+        T = module_poses(chain, q)
+        for i, m in enumerate(chain.modules):
+            np.testing.assert_allclose(data.oMf[model.getFrameId(m.name)].homogeneous, T[i],
+                                       rtol=0, atol=1e-12, err_msg=m.name)
