@@ -29,7 +29,7 @@ def test_csv_has_one_row_per_sample_and_degrees(small_plan):
     assert float(rows[-1]["qa1_q_deg"]) == pytest.approx(20.0, abs=1e-9)
     assert float(rows[-1]["qb2_q_deg"]) == pytest.approx(-15.0, abs=1e-9)
     assert float(rows[0]["t_s"]) == 0.0
-    assert float(rows[-1]["t_s"]) == pytest.approx(tr.duration_s)
+    assert tr.duration_s <= float(rows[-1]["t_s"]) < tr.duration_s + tr.dt_s  # regular grid, at rest
     np.testing.assert_allclose([float(r["qa1_qd_deg_s"]) for r in rows],
                                np.degrees(tr.qd_rad_s[:, 0]), rtol=1e-15)
 
