@@ -27,7 +27,7 @@ from ruckig import InputParameter, Result, Ruckig, RuckigError, Synchronization,
 
 from ..model.chain import Chain
 from .motion_check import MotionCheck, check_timed
-from .trajectory import TrajectoryResult, plan_trajectory
+from .trajectory import TrajectoryResult, jerk_at, plan_trajectory
 
 __all__ = ["SCALES", "waypoint_velocities", "nonstop_segments", "plan_nonstop_trajectory"]
 
@@ -152,15 +152,19 @@ def plan_nonstop_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: fl
         rest.update(base)
         return rest
     total, scale, V, trajs, durations, starts, at, check = best
-    n_steps = int(np.floor(total / dt_s + 1e-9))
-    t = np.arange(n_steps + 1) * dt_s
-    if total - t[-1] > 1e-9 * max(1.0, total):
-        t = np.r_[t, total]
-    Q, Vs, A = at(t)
+    # the sample grid of plan_trajectory: period dt_s, the last sample at rest at or after the end
+    t = np.round(np.arange(int(np.ceil(total / dt_s - 1e-9)) + 1) * dt_s, 12)
+    Q, Vs, A = at(np.minimum(t, total))
+    J = np.zeros_like(Q)
+    for i, ti in enumerate(t):
+        if ti < total:
+            k = min(int(np.searchsorted(starts, ti, side="right")) - 1, len(trajs) - 1)
+            J[i] = jerk_at(trajs[k], ti - starts[k])
+    after = t >= total
+    Q[after], Vs[after], A[after] = W[-1], 0.0, 0.0
     Q[0], Vs[0], A[0] = W[0], 0.0, 0.0
-    Q[-1], Vs[-1], A[-1] = W[-1], 0.0, 0.0
     return TrajectoryResult(
-        t_s=t, q_rad=Q, qd_rad_s=Vs, qdd_rad_s2=A, duration_s=total,
+        t_s=t, q_rad=Q, qd_rad_s=Vs, qdd_rad_s2=A, qddd_rad_s3=J, duration_s=total,
         segment_durations_s=durations.tolist(), segment_start_s=starts.tolist(),
         waypoints_rad=W, dt_s=float(dt_s),
         independent_min_durations_s=[list(tr.independent_min_durations) for tr in trajs],
