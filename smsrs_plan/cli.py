@@ -22,7 +22,8 @@ import traceback
 import warnings
 from pathlib import Path
 
-from .model.files import InputError, OutputError
+from .model import bounds
+from .model.files import InputError, OutputError, printable
 
 __all__ = ["main", "build_parser", "EXIT_CODES"]
 
@@ -60,33 +61,37 @@ def _bench(args: argparse.Namespace) -> int:
     from .bench.runs import parse_algorithms, progress_to_stderr, run_bench, write_outputs
     from .model.cases import load_case
 
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise InputError(args.out, None, "--out must be a folder, and this is a file")
+    from .model.files import check_output_dir
+
+    check_output_dir(args.out)  # a bad --out fails now, not after the runs
+    algorithms = parse_algorithms(args.algorithms)
     cases = [c.strip() for c in args.cases.split(",") if c.strip()]
     if not cases:
         raise InputError("--cases", None, "no case given")
     for case in cases:
         load_case(case)  # bad names fail here, before any run
-    algorithms = parse_algorithms(args.algorithms)
     rows, histories = run_bench(cases, algorithms, runs=args.runs, iterations=args.iterations,
                                 evaluations=args.evaluations, jobs=args.jobs,
                                 first_seed=args.first_seed, progress=progress_to_stderr)
-    written = write_outputs(args.out, rows, histories)
-    if args.plots:
-        from .bench.figures import plot_bench
-        written += plot_bench(args.out)
+    try:
+        written = write_outputs(args.out, rows, histories)
+        if args.plots:
+            from .bench.figures import plot_bench
+            written += plot_bench(args.out)
+    except OSError as err:
+        raise OutputError(err.filename or args.out, f"cannot be written ({err.strerror or err})") from None
     for path in written:
         print(path)
     return EXIT_OK
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from .planning.outputs import PLAN_FILES, plan_document, trajectory_csv, write_plan_files
+    from .planning.outputs import (PLAN_FILES, check_plan_dir, plan_document, trajectory_csv,
+                                   write_plan_files)
     from .planning.pipeline import PlanningError, describe_plan, plan
 
     out = Path(args.out) if args.out else Path("out") / f"{_stem(args.from_)}-to-{_stem(args.to)}"
-    if out.exists() and not out.is_dir():
-        raise InputError(out, None, "--out exists and is not a folder")
+    check_plan_dir(out)  # a bad --out fails in milliseconds, before the solve
     try:
         res = plan(args.from_, args.to, chain=args.chain, ik_select=args.ik_select, seed=args.seed,
                    method=args.method, iterations=args.iterations, dt_s=args.dt)
@@ -101,7 +106,7 @@ def _plan(args: argparse.Namespace) -> int:
              "trajectory.png": png_bytes(trajectory_figure(res)),
              "plan.json": json.dumps(doc, indent=2) + "\n"}
     write_plan_files(out, files)
-    where = f"files in {out}/: {', '.join(PLAN_FILES)}"
+    where = f"files in {printable(out)}/: {', '.join(PLAN_FILES)}"
     if args.json:
         print(json.dumps(doc, indent=2))
         print(where, file=sys.stderr)
@@ -116,31 +121,50 @@ def _stem(ref: str) -> str:
     return name.rsplit(".", 1)[0] if name.endswith((".toml", ".json")) else name
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, not {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, not {text}")
-    return value
+def _short(text: str) -> str:
+    return repr(text if len(text) <= 40 else text[:37] + "...")
 
 
-def _whole_number(minimum: int, rule: str):
-    """An argparse type: a whole number ≥ ``minimum``; ``rule`` says so in the error."""
-    def parse(text: str) -> int:
+def _real(minimum: float = 0.0, maximum: float = math.inf):
+    """An argparse type: a number > ``minimum`` (when 0) or ≥ it, at most ``maximum``."""
+    def parse(text: str) -> float:
         try:
-            value = int(text)
+            value = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a whole number, not {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"{rule}, not {value}")
+            raise argparse.ArgumentTypeError(f"must be a number, not {_short(text)}") from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"must be a positive number, not {_short(text)}")
+        if not minimum <= value <= maximum:
+            raise argparse.ArgumentTypeError(f"must be within {minimum:g} .. {maximum:g}, "
+                                             f"not {value:g}")
         return value
     return parse
 
 
+_positive_float = _real()
+
+
+def _whole_number(minimum: int, rule: str, maximum: int | None = None):
+    """An argparse type: a whole number ≥ ``minimum`` (and ≤ ``maximum``); ``rule`` says so."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a whole number, not {_short(text)}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{rule}, not {value}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"must be at most {maximum}, not {value}")
+        return value
+    return parse
+
+
+def _count(maximum: int):
+    return _whole_number(1, "must be at least 1", maximum)
+
+
 _positive_int = _whole_number(1, "must be at least 1")
-_seed = _whole_number(0, "must not be negative")
+_seed = _whole_number(0, "must not be negative", bounds.SEED_MAX)
 
 
 def _add_ik_options(parser: argparse.ArgumentParser, *, chain_default: str) -> None:
@@ -153,20 +177,31 @@ def _add_ik_options(parser: argparse.ArgumentParser, *, chain_default: str) -> N
                              "shcp+ipopt (the paper's SHCP, then IPOPT), or one of "
                              + ", ".join(m for m in METHODS if m not in ("fast", "shcp+ipopt")))
     parser.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
-    parser.add_argument("--iterations", type=_positive_int, default=1000,
-                        help="iterations of the global search (default 1000, as in the paper)")
+    parser.add_argument("--iterations", type=_count(bounds.MAX_ITERATIONS), default=1000,
+                        help="iterations of the global search (default 1000, as in the paper; "
+                             f"at most {bounds.MAX_ITERATIONS})")
 
 
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (exit 2) instead of a usage block."""
 
     def error(self, message: str):
-        text = " ".join(message.split())  # one line, whatever the value held
+        text = " ".join(printable(message).split())  # one line, whatever the value held
         self.exit(EXIT_INPUT, f"{self.prog}: error: {text} (see {self.prog} --help)\n")
 
 
+NAMES_RULE = ("names and paths: a bundled name ({names}: no folder, no .toml/.json suffix) is "
+              "always the bundled file; anything else is a path (write ./case1 for a file named "
+              "case1 in the working folder)")
+
+
 def _exit_code_text() -> str:
-    return "exit codes:\n" + "\n".join(f"  {code:>3}  {text}" for code, text in EXIT_CODES.items())
+    import textwrap
+
+    from .model.files import bundled_names
+    rule = textwrap.fill(NAMES_RULE.format(names=", ".join(bundled_names())), width=90)
+    return (rule + "\n\nexit codes:\n"
+            + "\n".join(f"  {code:>3}  {text}" for code, text in EXIT_CODES.items()))
 
 
 def _common_options() -> argparse.ArgumentParser:
@@ -200,8 +235,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_ik_options(ik, chain_default="the one the case names")
     ik.add_argument("--reached-tol", type=_positive_float, default=1e-10,
                     help="fitness up to which the target counts as reached (default 1e-10)")
-    ik.add_argument("--time-budget", type=_positive_float, default=None, metavar="SECONDS",
-                    help="fast method: start no new search after this wall time")
+    ik.add_argument("--time-budget", type=_real(maximum=bounds.TIME_BUDGET_MAX_S), default=None,
+                    metavar="SECONDS", help="fast method: start no new search after this wall time "
+                                            f"(at most {bounds.TIME_BUDGET_MAX_S:g})")
     ik.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     ik.set_defaults(run=_ik)
 
@@ -216,8 +252,10 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--to", required=True, metavar="GOAL",
                     help="goal: a case (bundled name or file; its IK is solved) or a state file")
     pl.add_argument("--out", help="output folder (default out/<from>-to-<to>/)")
-    pl.add_argument("--dt", type=_positive_float, default=0.1,
-                    help="trajectory sample period in seconds (default 0.1)")
+    pl.add_argument("--dt", type=_real(bounds.DT_MIN_S, bounds.DT_MAX_S), default=0.1,
+                    help=f"trajectory sample period in seconds, {bounds.DT_MIN_S:g} .. "
+                         f"{bounds.DT_MAX_S:g} (default 0.1); a plan has at most "
+                         f"{bounds.MAX_SAMPLES} samples")
     pl.add_argument("--ik-select", choices=("nearest", "best"), default="nearest",
                     help="nearest (default): among equally accurate IK solutions the one nearest "
                          "the start; best: the IK's own solution")
@@ -236,14 +274,16 @@ def build_parser() -> argparse.ArgumentParser:
                        help="comma-separated methods or groups: paper (SHCP and the 15 compared "
                             "algorithms), gradient (ipopt and every <algorithm>+ipopt), all "
                             "(default)")
-    bench.add_argument("--runs", type=_positive_int, default=10,
-                       help="seeded runs per case and algorithm (default 10)")
+    bench.add_argument("--runs", type=_count(bounds.MAX_RUNS), default=10,
+                       help=f"seeded runs per case and algorithm (default 10, at most "
+                            f"{bounds.MAX_RUNS})")
     bench.add_argument("--first-seed", type=_seed, default=0, help="seed of the first run")
-    bench.add_argument("--iterations", type=_positive_int, default=1000,
-                       help="iterations per run (default 1000, as in the paper)")
-    bench.add_argument("--evaluations", type=_positive_int, default=None,
+    bench.add_argument("--iterations", type=_count(bounds.MAX_ITERATIONS), default=1000,
+                       help=f"iterations per run (default 1000, as in the paper; at most "
+                            f"{bounds.MAX_ITERATIONS})")
+    bench.add_argument("--evaluations", type=_count(bounds.MAX_EVALUATIONS), default=None,
                        help="instead: the same number of fitness evaluations for every run")
-    bench.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1,
+    bench.add_argument("--jobs", type=_count(bounds.MAX_JOBS), default=os.cpu_count() or 1,
                        help="worker processes (default: the machine's CPU count)")
     bench.add_argument("--out", default="out/bench", help="output folder (default out/bench)")
     bench.add_argument("--no-plots", dest="plots", action="store_false",
@@ -262,7 +302,7 @@ def _configure_logging(args: argparse.Namespace) -> None:
 
 
 def _one_line(text: str) -> str:
-    return " ".join(str(text).split())
+    return " ".join(printable(text).split())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -274,18 +314,18 @@ def main(argv: list[str] | None = None) -> int:
         try:
             code = args.run(args)
         except InputError as err:
-            _flush_warnings(caught, args)
+            _flush_warnings(caught, args, failed=True)
             print(f"smsrs-plan: error: {_one_line(err)}", file=sys.stderr)
             return EXIT_INPUT
         except OutputError as err:
-            _flush_warnings(caught, args)
+            _flush_warnings(caught, args, failed=True)
             print(f"smsrs-plan: cannot write output: {_one_line(err)}", file=sys.stderr)
             return EXIT_OUTPUT
         except KeyboardInterrupt:
             print("smsrs-plan: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
         except Exception as err:  # a bug, not the user's input: say so in one line
-            _flush_warnings(caught, args)
+            _flush_warnings(caught, args, failed=True)
             if args.verbose:
                 traceback.print_exc()
             hint = "" if args.verbose else " (run with --verbose for the traceback)"
@@ -296,8 +336,10 @@ def main(argv: list[str] | None = None) -> int:
     return code
 
 
-def _flush_warnings(caught: list, args: argparse.Namespace) -> None:
-    if args.quiet:
+def _flush_warnings(caught: list, args: argparse.Namespace, *, failed: bool = False) -> None:
+    """Print the gathered warnings once each; after an error only with --verbose (the error is
+    the one line a failed run prints)."""
+    if args.quiet or (failed and not args.verbose):
         return
     seen = set()
     for w in caught:

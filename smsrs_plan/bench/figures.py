@@ -94,11 +94,11 @@ def segments_figure(histories: dict, *, case: str) -> Figure:
     running = np.asarray(h["algorithm"]).astype(str)
     starts = np.flatnonzero(np.r_[True, running[1:] != running[:-1]])
     ends = np.r_[starts[1:], running.size]
-    label = "SHCP runs CMA-ES"
+    shade_label = "SHCP runs CMA-ES"
     for s, e in zip(starts, ends):
         if running[s] == "cma":
-            ax.axvspan(s + 0.5, e + 0.5, color="tab:orange", alpha=0.18, label=label)
-            label = None  # one legend entry for all the segments
+            ax.axvspan(s + 0.5, e + 0.5, color="tab:orange", alpha=0.18, label=shade_label)
+            shade_label = None  # one legend entry for all the segments
     for algorithm, style in (("pso", "--"), ("cma", ":")):
         if algorithm in best:
             ax.plot(np.arange(1, best[algorithm]["best_f"].size + 1),

@@ -30,6 +30,7 @@ import time
 import numpy as np
 from scipy.optimize import OptimizeResult
 
+from ..model import bounds
 from ..model.cases import Case, load_case
 from ..model.chain import Chain, load_chain
 from ..model.fitness import Fitness, build_fitness, pair_errors
@@ -85,9 +86,27 @@ class IKResult(OptimizeResult):
         }
 
 
+def check_options(*, method: str, seed, iterations, ftol, n_polish, n_starts, reached_tol,
+                  time_budget_s) -> None:
+    """TypeError / ValueError naming the first argument of :func:`solve_ik` that cannot be used."""
+    if not isinstance(method, str) or method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    bounds.check_seed(seed)
+    bounds.check_count(iterations, "iterations", maximum=bounds.MAX_ITERATIONS)
+    bounds.check_count(n_polish, "n_polish", maximum=bounds.MAX_STARTS)
+    bounds.check_count(n_starts, "n_starts", maximum=bounds.MAX_STARTS)
+    bounds.check_real(ftol, "ftol", minimum=0.0)
+    bounds.check_real(reached_tol, "reached_tol", minimum=0.0, strict_minimum=True)
+    bounds.check_real(time_budget_s, "time_budget_s", minimum=0.0, strict_minimum=True,
+                      maximum=bounds.TIME_BUDGET_MAX_S, allow_none=True)
+
+
 def _as_case_and_chain(case: Case | str | os.PathLike, chain: Chain | str | os.PathLike | None):
     if chain is not None and not isinstance(chain, Chain):
         chain = load_chain(chain)
+    if not isinstance(case, (Case, str, os.PathLike)):
+        raise TypeError(f"case must be a Case, a case file or a bundled name, not "
+                        f"{type(case).__name__}")
     if not isinstance(case, Case):
         case = load_case(case, chain)
     return case, chain or load_chain(case.chain)
@@ -134,8 +153,8 @@ def solve_ik(case: Case | str | os.PathLike, chain: Chain | str | os.PathLike | 
     compiled : evaluate the batched fitness as compiled C (``model.fitness.build_fitness``);
         default :func:`default_compiled`.
     """
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    check_options(method=method, seed=seed, iterations=iterations, ftol=ftol, n_polish=n_polish,
+                  n_starts=n_starts, reached_tol=reached_tol, time_budget_s=time_budget_s)
     t_start = time.perf_counter()
     case, chain = _as_case_and_chain(case, chain)
     fitness = build_fitness(case, chain,
@@ -161,8 +180,8 @@ def solve_fitness(fitness: Fitness, *, method: str = "fast", seed: int = 0,
                   time_budget_s: float | None = None, _t_start: float | None = None) -> IKResult:
     """:func:`solve_ik` on a fitness already built (``model.fitness.build_fitness``): the same
     options, for a caller that uses the same fitness afterwards (the planner)."""
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    check_options(method=method, seed=seed, iterations=iterations, ftol=ftol, n_polish=n_polish,
+                  n_starts=n_starts, reached_tol=reached_tol, time_budget_s=time_budget_s)
     t_start = time.perf_counter() if _t_start is None else _t_start
     if method == "fast":
         fast = multistart(fitness, seed=seed, ftol=ftol, time_budget_s=time_budget_s,

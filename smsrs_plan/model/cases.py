@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import bounds
 from .chain import Chain, load_chain
 from .files import Fields, InputError, read_document, resolve_file
 
@@ -86,6 +87,24 @@ def project_rotation(R: np.ndarray, *, source: str = "", where: str = "") -> tup
     return U @ Vt, defect
 
 
+def _check_translation(T: np.ndarray, source: str, where: str) -> None:
+    distance = float(np.linalg.norm(T[:3, 3]))
+    if not distance <= bounds.POSITION_MAX_M:
+        raise InputError(source, where, f"translation is {distance:.3g} m from the inertial origin, "
+                                        f"more than the {bounds.POSITION_MAX_M:g} m this planner "
+                                        "accepts")
+
+
+def _as_chain(chain, function: str) -> Chain | None:
+    """``chain`` as given to a loader: None, a Chain, or a bundled name / path of a chain file."""
+    if chain is None or isinstance(chain, Chain):
+        return chain
+    if isinstance(chain, (str, os.PathLike)):
+        return load_chain(chain)
+    raise TypeError(f"{function}: chain must be a Chain, a chain file or a bundled name, not "
+                    f"{type(chain).__name__}")
+
+
 def _read_target(f: Fields, chain: Chain | None) -> tuple[Target, str | None]:
     f.reject_unknown({"module", "T_inertial_m"})
     module = f.string("module")
@@ -95,6 +114,7 @@ def _read_target(f: Fields, chain: Chain | None) -> tuple[Target, str | None]:
     T = f.array("T_inertial_m", (4, 4))
     if not np.allclose(T[3], [0, 0, 0, 1], atol=1e-9):
         raise f.error("T_inertial_m", f"bottom row must be 0 0 0 1, not {T[3].tolist()}")
+    _check_translation(T, f.source, f.name("T_inertial_m"))
     R, defect = project_rotation(T[:3, :3], source=f.source, where=f.name("T_inertial_m"))
     note = None
     if defect > 1e-12:
@@ -109,8 +129,9 @@ def load_case(name_or_path: str | os.PathLike, chain: Chain | None = None) -> Ca
     """Read a case file (bundled name such as ``"case1"``, or a path). Raises InputError.
 
     ``chain`` is the chain the case will be solved on (to check module names); default the one
-    the case file names.
+    the case file names (a Chain, or a chain file / bundled name).
     """
+    chain = _as_chain(chain, "load_case")
     path = resolve_file(name_or_path, what="case")
     return case_from_document(path, read_document(path), chain)
 
@@ -145,16 +166,35 @@ def _with_pairs(case: Case, chain: Chain) -> Case:
 
 def make_case(targets: dict[str, np.ndarray], error: str = "pose", *, chain: Chain | None = None,
               name: str = "custom") -> Case:
-    """A case built in code: ``{module: 4x4 inertial pose}``; rotations must already be rotations."""
-    chain = chain or load_chain()
+    """A case built in code: ``{module: 4x4 inertial pose}`` (translation in metres); rotations
+    must already be rotations (within ORTHO_TOL; they are projected onto SO(3)).
+
+    Raises TypeError / ValueError naming the argument (``targets[<module>]``) for anything that
+    is not a finite 4x4 pose with bottom row 0 0 0 1 and a translation within
+    ``bounds.POSITION_MAX_M``.
+    """
+    chain = _as_chain(chain, "make_case") or load_chain()
     if error not in ERROR_KINDS:
         raise ValueError(f"error must be one of {ERROR_KINDS}, not {error!r}")
+    if not isinstance(targets, dict):
+        raise TypeError(f"targets must be a dict {{module: 4x4 pose}}, not {type(targets).__name__}")
     items = []
     for module, T in targets.items():
         if module not in chain.module_names:
             raise ValueError(f"no module {module!r} in chain {chain.name}")
-        T = np.array(T, dtype=float)
-        R, _ = project_rotation(T[:3, :3], source=name, where=module)
+        where = f"targets[{module!r}]"
+        try:
+            T = np.array(T, dtype=float)
+        except (TypeError, ValueError):
+            raise TypeError(f"{where} must be a 4x4 array of numbers") from None
+        if T.shape != (4, 4):
+            raise ValueError(f"{where} must be a 4x4 pose, not shape {T.shape}")
+        if not np.all(np.isfinite(T)):
+            raise ValueError(f"{where} must be finite (no NaN or inf)")
+        if not np.allclose(T[3], [0, 0, 0, 1], atol=1e-9):
+            raise ValueError(f"{where}: bottom row must be 0 0 0 1, not {T[3].tolist()}")
+        _check_translation(T, name, where)
+        R, _ = project_rotation(T[:3, :3], source=name, where=where)
         T[:3, :3] = R
         items.append(Target(module, T))
     return _with_pairs(Case(name, name, chain.source, error, tuple(items)), chain)
@@ -197,8 +237,12 @@ def task_pairs(chain: Chain, case: Case) -> list[Pair]:
 def load_state(name_or_path: str | os.PathLike, chain: Chain) -> np.ndarray:
     """Joint angles of a state file (``q_deg = [...]``, TOML or JSON), in radians.
 
-    The file must give one angle per joint, finite and within the chain's limits.
+    The file must give one angle per joint, finite and within the chain's limits. ``chain``: a
+    Chain, or a chain file / bundled name.
     """
+    chain = _as_chain(chain, "load_state")
+    if chain is None:
+        raise TypeError("load_state: chain is required (a Chain, a chain file or a bundled name)")
     path = resolve_file(name_or_path, what="state")
     return state_from_document(path, read_document(path), chain)
 

@@ -17,7 +17,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .files import Fields, read_document, resolve_file
+from . import bounds
+from .files import Fields, InputError, read_document, resolve_file
 
 __all__ = ["Row", "Module", "Chain", "load_chain", "dh_transform"]
 
@@ -130,49 +131,92 @@ class Chain:
         return (q >= self.q_min_rad - tol_rad) & (q <= self.q_max_rad + tol_rad)
 
 
+def _angle(f: Fields, key: str, default=None) -> float:
+    """An angle field in degrees, within ±bounds.ANGLE_MAX_DEG."""
+    kw = {} if default is None else {"default": default}
+    return f.number(key, **kw, minimum=-bounds.ANGLE_MAX_DEG, maximum=bounds.ANGLE_MAX_DEG,
+                    unit="deg")
+
+
+def _length(f: Fields, key: str) -> float:
+    return f.number(key, minimum=-bounds.LENGTH_MAX_M, maximum=bounds.LENGTH_MAX_M, unit="m")
+
+
+def _rate(f: Fields, key: str) -> float:
+    lo, hi = bounds.RATE_LIMITS[key]
+    return f.number(key, minimum=lo, maximum=hi, unit=key.split("_max_")[1].replace("_", "/"))
+
+
 def _read_row(f: Fields) -> Row:
     f.reject_unknown(_ROW_FIELDS)
     fixed = f.boolean("fixed", False)
-    alpha = math.radians(f.number("alpha_deg"))
-    a_m = f.number("a_m")
-    d_m = f.number("d_m")
+    alpha = math.radians(_angle(f, "alpha_deg"))
+    a_m = _length(f, "a_m")
+    d_m = _length(f, "d_m")
     if fixed:
-        return Row(alpha, a_m, d_m, math.radians(f.number("theta_deg", 0.0)), True)
-    q_min = f.number("q_min_deg")
-    q_max = f.number("q_max_deg")
+        return Row(alpha, a_m, d_m, math.radians(_angle(f, "theta_deg", 0.0)), True)
+    q_min = _angle(f, "q_min_deg")
+    q_max = _angle(f, "q_max_deg")
     if not q_min < q_max:
         raise f.error("q_max_deg", f"must be greater than q_min_deg ({q_min} .. {q_max})")
     return Row(
-        alpha, a_m, d_m, math.radians(f.number("theta_offset_deg", 0.0)), False,
+        alpha, a_m, d_m, math.radians(_angle(f, "theta_offset_deg", 0.0)), False,
         math.radians(q_min), math.radians(q_max),
-        math.radians(f.number("velocity_max_deg_s", positive=True)),
-        math.radians(f.number("acceleration_max_deg_s2", positive=True)),
-        math.radians(f.number("jerk_max_deg_s3", positive=True)),
+        math.radians(_rate(f, "velocity_max_deg_s")),
+        math.radians(_rate(f, "acceleration_max_deg_s2")),
+        math.radians(_rate(f, "jerk_max_deg_s3")),
     )
 
 
 def load_chain(name_or_path: str | os.PathLike = "smsrs9") -> Chain:
-    """Read a chain file (bundled name such as ``"smsrs9"``, or a path). Raises InputError."""
-    path = resolve_file(name_or_path, what="chain")
-    return _load_chain_file(str(path.resolve()))
+    """Read a chain file (bundled name such as ``"smsrs9"``, or a path). Raises InputError.
+
+    The chain of a file is read once; a file changed since (its size or modification time) is
+    read again.
+    """
+    if isinstance(name_or_path, Chain):
+        raise TypeError("load_chain takes a bundled name or a path, not a Chain (use it as it is)")
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise TypeError(f"load_chain takes a bundled name or a path, not "
+                        f"{type(name_or_path).__name__}")
+    path = resolve_file(name_or_path, what="chain").resolve()
+    try:
+        st = path.stat()
+    except OSError as err:
+        raise InputError(path, None, f"cannot be read ({err.strerror})") from None
+    return _load_chain_file(str(path), st.st_mtime_ns, st.st_size)
 
 
 @functools.lru_cache(maxsize=32)
-def _load_chain_file(path: str) -> Chain:
+def _load_chain_file(path: str, mtime_ns: int = 0, size: int = 0) -> Chain:
+    """The chain of the file at ``path``; ``mtime_ns`` and ``size`` only key the cache."""
     doc = read_document(path)
     top = Fields(path, doc)
     top.reject_unknown({"name", "description", "modules", "side_a", "side_b"})
     name = top.string("name", Path(path).stem)
     rows = {}
     for side in ("a", "b"):
-        rows[side] = tuple(_read_row(f) for f in top.tables(f"side_{side}"))
+        tables = top.tables(f"side_{side}")
+        if len(tables) > bounds.MAX_ROWS_PER_SIDE:
+            raise top.error(f"side_{side}", f"has {len(tables)} rows, more than the "
+                                            f"{bounds.MAX_ROWS_PER_SIDE} this planner handles")
+        rows[side] = tuple(_read_row(f) for f in tables)
+    n_joints = sum(not r.fixed for side in rows.values() for r in side)
+    if n_joints > bounds.MAX_JOINTS:
+        raise top.error("side_a", f"the chain has {n_joints} joints, more than the "
+                                  f"{bounds.MAX_JOINTS} this planner handles on one machine")
+    module_tables = top.tables("modules")
+    if len(module_tables) > bounds.MAX_MODULES:
+        raise top.error("modules", f"{len(module_tables)} modules, more than the "
+                                   f"{bounds.MAX_MODULES} this planner handles on one machine")
     modules = []
-    for f in top.tables("modules"):
+    for f in module_tables:
         f.reject_unknown({"name", "side", "link", "radius_m"})
         mname = f.string("name")
         side = f.string("side", choices=("base", "a", "b"))
         link = f.integer("link", minimum=0)
-        radius = f.number("radius_m", positive=True)
+        radius = f.number("radius_m", minimum=bounds.RADIUS_MIN_M, maximum=bounds.RADIUS_MAX_M,
+                          unit="m")
         if side == "base" and link != 0:
             raise f.error("link", "the base module sits at frame 0: link must be 0")
         if side != "base" and not 1 <= link <= len(rows[side]):

@@ -6,9 +6,12 @@ the field and what is wrong in one line; the command line prints that line and e
 
 from __future__ import annotations
 
+import ctypes
+import errno
 import json
 import math
 import os
+import shutil
 import tempfile
 import tomllib
 from pathlib import Path
@@ -17,7 +20,15 @@ from typing import Any
 import numpy as np
 
 __all__ = ["InputError", "OutputError", "read_document", "Fields", "write_atomic", "bundled_dir", "bundled_names",
-           "resolve_file"]
+           "resolve_file", "is_bundled_name", "printable", "check_output_dir", "write_folder"]
+
+
+def printable(text: object) -> str:
+    """``text`` as one printable line: control characters (a newline in a file name or a key)
+    and bytes that are not UTF-8 (a file name from the OS) become backslash escapes."""
+    text = str(text).encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii")
+                   for c in text)
 
 
 class InputError(ValueError):
@@ -31,7 +42,7 @@ class InputError(ValueError):
         self.field = field
         self.problem = problem
         where = f"{self.source}: {field}" if field else self.source
-        super().__init__(f"{where}: {problem}")
+        super().__init__(printable(f"{where}: {problem}"))
 
 
 class OutputError(RuntimeError):
@@ -43,7 +54,7 @@ class OutputError(RuntimeError):
     def __init__(self, path: str | os.PathLike, problem: str):
         self.path = str(path)
         self.problem = problem
-        super().__init__(f"{self.path}: {problem}")
+        super().__init__(printable(f"{self.path}: {problem}"))
 
 
 def read_document(path: str | os.PathLike) -> dict[str, Any]:
@@ -66,12 +77,28 @@ def read_document(path: str | os.PathLike) -> dict[str, Any]:
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as err:
         kind = "JSON" if path.suffix.lower() == ".json" else "TOML"
         raise InputError(path, None, f"is not valid {kind} ({err})") from None
+    except RecursionError:
+        raise InputError(path, None, f"nests arrays or tables deeper than {MAX_DEPTH} levels") from None
+    except ValueError as err:  # an integer of more than 4300 digits
+        raise InputError(path, None, f"holds a value that cannot be read ({err})") from None
+    depth = _depth(data)
+    if depth > MAX_DEPTH:
+        raise InputError(path, None, f"nests arrays or tables {depth} levels deep (at most {MAX_DEPTH})")
     if not isinstance(data, dict):
         raise InputError(path, None, "must hold a table of fields at the top level")
     return data
 
 
 _REQUIRED = object()
+MAX_DEPTH = 8  # nesting of arrays and tables in a document: the deepest field (a 4 x 4 pose) needs 5
+
+
+def _depth(value, level: int = 0) -> int:
+    """How deep lists and dicts nest in ``value`` (stops counting past MAX_DEPTH)."""
+    if level > MAX_DEPTH or not isinstance(value, (list, dict)):
+        return level
+    items = value.values() if isinstance(value, dict) else value
+    return max((_depth(v, level + 1) for v in items), default=level + 1)
 
 
 class Fields:
@@ -105,7 +132,7 @@ class Fields:
                choices: tuple[str, ...] | None = None) -> str:
         value = self._get(key, default)
         if not isinstance(value, str) or not value:
-            raise self.error(key, f"must be a non-empty string, not {value!r}")
+            raise self.error(key, f"must be a non-empty string, not {_short(value)}")
         if choices is not None and value not in choices:
             raise self.error(key, f"must be one of {', '.join(choices)}, not {value!r}")
         return value
@@ -113,33 +140,49 @@ class Fields:
     def boolean(self, key: str, default: bool) -> bool:
         value = self._get(key, default)
         if not isinstance(value, bool):
-            raise self.error(key, f"must be true or false, not {value!r}")
+            raise self.error(key, f"must be true or false, not {_short(value)}")
         return value
 
     def integer(self, key: str, *, minimum: int | None = None) -> int:
         value = self._get(key, _REQUIRED)
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(key, f"must be a whole number, not {value!r}")
+            raise self.error(key, f"must be a whole number, not {_short(value)}")
         if minimum is not None and value < minimum:
             raise self.error(key, f"must be at least {minimum}, not {value}")
         return value
 
     def number(self, key: str, default: Any = _REQUIRED, *,
-               positive: bool = False, nonnegative: bool = False) -> float:
+               positive: bool = False, nonnegative: bool = False,
+               minimum: float | None = None, maximum: float | None = None, unit: str = "") -> float:
+        """A finite number; ``minimum`` / ``maximum`` (inclusive) bound it, ``unit`` names the
+        unit in the message."""
         value = self._get(key, default)
-        return self._check_number(key, value, positive=positive, nonnegative=nonnegative)
+        return self._check_number(key, value, positive=positive, nonnegative=nonnegative,
+                                  minimum=minimum, maximum=maximum, unit=unit)
 
     def _check_number(self, key: str, value: Any, *, positive: bool = False,
-                      nonnegative: bool = False) -> float:
+                      nonnegative: bool = False, minimum: float | None = None,
+                      maximum: float | None = None, unit: str = "") -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(key, f"must be a number, not {value!r}")
-        value = float(value)
+            raise self.error(key, f"must be a number, not {_short(value)}")
+        try:
+            value = float(value)
+        except OverflowError:  # an integer beyond the float range
+            raise self.error(key, f"must be a finite number, not an integer of about "
+                                  f"{int(value.bit_length() * math.log10(2)) + 1} digits") from None
         if not math.isfinite(value):
             raise self.error(key, f"must be finite, not {value}")
         if positive and value <= 0:
-            raise self.error(key, f"must be positive, not {value}")
+            raise self.error(key, f"must be positive, not {value:g}")
         if nonnegative and value < 0:
-            raise self.error(key, f"must not be negative, not {value}")
+            raise self.error(key, f"must not be negative, not {value:g}")
+        u = f" {unit}" if unit else ""
+        if minimum is not None and maximum is not None and not minimum <= value <= maximum:
+            raise self.error(key, f"must be within {minimum:g} .. {maximum:g}{u}, not {value:g}")
+        if minimum is not None and value < minimum:
+            raise self.error(key, f"must be at least {minimum:g}{u}, not {value:g}")
+        if maximum is not None and value > maximum:
+            raise self.error(key, f"must be at most {maximum:g}{u}, not {value:g}")
         return value
 
     def array(self, key: str, shape: tuple[int, ...]) -> np.ndarray:
@@ -147,7 +190,7 @@ class Fields:
         value = self._get(key, _REQUIRED)
         try:
             arr = np.array(value, dtype=object)
-        except ValueError:
+        except (ValueError, RecursionError):
             arr = None
         if arr is None or arr.shape != shape:
             dims = " x ".join(str(n) for n in shape)
@@ -167,6 +210,15 @@ class Fields:
         for key in self.table:
             if key not in known:
                 raise self.error(key, f"is not a known field (known: {', '.join(sorted(known))})")
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters (a message stays one readable line)."""
+    try:
+        text = repr(value)
+    except (RecursionError, ValueError):  # nested too deep, or an integer of > 4300 digits
+        text = f"a {type(value).__name__}"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def write_atomic(path: str | os.PathLike, data: str | bytes) -> None:
@@ -194,6 +246,170 @@ def write_atomic(path: str | os.PathLike, data: str | bytes) -> None:
             pass
         raise
 
+# --- output folders ---------------------------------------------------------------------------
+# A folder of outputs (a plan) is written complete under a temporary sibling name
+# ``.<name>.smsrs-tmp-<pid>-<random>`` and then put in place by one rename: a new folder by
+# rename(2), an existing one by renameat2(RENAME_EXCHANGE), which swaps the two names atomically
+# (the old folder, now under the temporary name, is removed afterwards). A kill at any moment
+# leaves the old complete folder or the new complete one under ``<name>``; a temporary folder
+# left by a killed run (its pid is gone) is removed by the next run into the same place.
+_TMP_TAG = ".smsrs-tmp-"
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+def _tmp_prefix(name: str) -> str:
+    return f".{name[:64]}{_TMP_TAG}{os.getpid()}-"
+
+
+def _oserror_text(err: OSError) -> str:
+    return err.strerror or str(err)
+
+
+def _check_replaceable(out: Path, replaceable: tuple[str, ...] | None) -> None:
+    """An existing ``out`` may be replaced only when it is empty or holds nothing but
+    ``replaceable`` files (a previous plan): never a folder of other things."""
+    if replaceable is None:
+        return
+    for entry in os.scandir(out):
+        if entry.name not in replaceable:
+            raise OutputError(out, f"exists and holds {entry.name!r}, which is not an output of this "
+                                   "command: refusing to replace the folder (choose another --out)")
+        if not entry.is_file(follow_symlinks=False):
+            raise OutputError(out / entry.name, "is not a regular file: refusing to replace the "
+                                                "folder (choose another --out)")
+
+
+def check_output_dir(out: str | os.PathLike, *, replaceable: tuple[str, ...] | None = None) -> Path:
+    """Fail fast with OutputError when ``out`` cannot become (or be replaced by) a folder of
+    outputs: a file or a dangling link in the way, a name too long, no permission to create
+    a folder next to it, a read-only file system. Writes nothing (a probe folder is made and
+    removed). ``replaceable``: see :func:`write_folder`."""
+    out = Path(out)
+    try:
+        if out.is_symlink() and not out.exists():
+            raise OutputError(out, "is a symbolic link to nothing (a dangling link)")
+        if out.exists():
+            if not out.is_dir():
+                raise OutputError(out, "exists and is not a folder")
+            _check_replaceable(out, replaceable)
+        parent = Path(os.path.abspath(out)).parent
+        while not os.path.lexists(parent):
+            parent = parent.parent
+        if not parent.is_dir():
+            raise OutputError(out, f"{parent} is in the way and is not a folder")
+        for part in Path(os.path.abspath(out)).parts:
+            if len(os.fsencode(part)) > os.pathconf(parent, "PC_NAME_MAX"):
+                raise OutputError(out, f"the name {part[:40]}... is longer than the file system "
+                                       "allows")
+        probe = tempfile.mkdtemp(prefix=_tmp_prefix(out.name) + "probe-", dir=parent)
+        os.rmdir(probe)
+    except OSError as err:
+        raise OutputError(out, f"cannot be written ({_oserror_text(err)})") from None
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def _remove_stale(parent: Path, name: str) -> None:
+    """Remove temporary folders of ``name`` left in ``parent`` by runs that were killed."""
+    head = f".{name[:64]}{_TMP_TAG}"
+    for entry in os.scandir(parent):
+        if entry.name.startswith(head):
+            pid = entry.name[len(head):].split("-", 1)[0]
+            if pid.isdigit() and not _alive(int(pid)):
+                shutil.rmtree(entry.path, ignore_errors=True)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap the names ``a`` and ``b`` atomically (Linux renameat2); False where unsupported."""
+    try:
+        renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):
+        return False
+    if renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
+        return False
+    raise OSError(code, os.strerror(code), str(b))
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def write_folder(out: str | os.PathLike, files: dict[str, str | bytes], *,
+                 replaceable: tuple[str, ...] | None = None) -> Path:
+    """Put the folder ``out`` holding exactly ``files`` (name → content) in place, all or nothing.
+
+    The folder is written complete under a temporary sibling name, then renamed into place; an
+    existing ``out`` is swapped atomically with it and then removed (so a kill leaves the old or
+    the new complete folder, never a mix) -- only when it is empty or holds nothing but
+    ``replaceable`` files. Two runs racing into one place: each puts a complete folder in place,
+    the last to finish wins. Errors: OutputError (one line: which path, why); nothing is left.
+    """
+    out = Path(out)
+    try:
+        if out.exists() and not out.is_dir():
+            raise OutputError(out, "exists and is not a folder")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        _remove_stale(out.parent, out.name)
+        tmp = Path(tempfile.mkdtemp(prefix=_tmp_prefix(out.name), dir=out.parent))
+    except OSError as err:
+        raise OutputError(out, f"cannot be written ({_oserror_text(err)})") from None
+    try:
+        umask = os.umask(0o022)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the folder is an output
+        for name, data in files.items():
+            write_atomic(tmp / name, data)
+        _fsync_dir(tmp)
+        while True:
+            try:
+                os.rename(tmp, out)  # out absent (or an empty folder): atomic
+                break
+            except OSError as err:
+                if err.errno not in (errno.EEXIST, errno.ENOTEMPTY):
+                    raise
+            _check_replaceable(out, replaceable)
+            if _exchange(tmp, out):
+                break  # tmp now holds the old folder
+            # no atomic exchange on this file system: two renames (a short window without out)
+            old = Path(tempfile.mkdtemp(prefix=_tmp_prefix(out.name) + "old-", dir=out.parent))
+            os.rename(out, old / "previous")
+            os.rename(tmp, out)
+            os.rename(old, tmp)
+            break
+        _fsync_dir(out.parent)
+    except OSError as err:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise OutputError(getattr(err, "filename", None) or out,
+                          f"cannot be written ({_oserror_text(err)})") from None
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    shutil.rmtree(tmp, ignore_errors=True)
+    return out
+
+
 def bundled_dir() -> Path:
     """The folder of bundled TOML files: inside the installed package, or the source tree's ``cases/``."""
     here = Path(__file__).resolve().parent.parent  # the smsrs_plan package
@@ -207,23 +423,39 @@ def bundled_names() -> list[str]:
     return sorted(p.stem for p in bundled_dir().glob("*.toml"))
 
 
+def is_bundled_name(text: str) -> bool:
+    """Whether ``text`` means a bundled file: a bare name (no folder, no ``.toml`` / ``.json``
+    suffix) that one of the bundled files has. Anything else is a path."""
+    return ("/" not in text and os.sep not in text and not text.endswith((".toml", ".json"))
+            and text in bundled_names())
+
+
 def resolve_file(name_or_path: str | os.PathLike, *, what: str, relative_to: Path | None = None) -> Path:
     """Turn ``case1`` / ``smsrs9`` / ``path/to/file.toml`` into an existing file.
 
-    A value that names an existing file (relative to ``relative_to`` when given, else to the
-    working directory) is that file; otherwise a bare name is looked up among the bundled files.
+    The rule: a bundled name (``case1``, ``smsrs9``: no folder, no suffix) is always the bundled
+    file, whatever lies in the working folder (write ``./case1`` for a file of that name); any
+    other value is a path, relative to ``relative_to`` when given (the folder of the file that
+    names it), else to the working folder.
     """
-    text = str(name_or_path)
+    text = os.fspath(name_or_path)
+    if isinstance(text, bytes):
+        text = os.fsdecode(text)
+    if not text:
+        raise InputError("''", None, f"an empty {what} name")
+    if isinstance(name_or_path, str) and is_bundled_name(text):
+        return bundled_dir() / f"{text}.toml"
     candidates = [Path(text)]
     if relative_to is not None and not Path(text).is_absolute():
         candidates.insert(0, relative_to / text)
     for cand in candidates:
-        if cand.is_file():
-            return cand
-    if os.sep not in text and "/" not in text:
-        stem = text[:-5] if text.endswith(".toml") else text
-        bundled = bundled_dir() / f"{stem}.toml"
-        if bundled.is_file():
-            return bundled
+        try:
+            if cand.is_file():
+                return cand
+            if cand.exists():
+                raise InputError(cand, None, f"is not a file (a {what} file was expected)")
+        except OSError as err:  # a name too long, a loop of links ...
+            raise InputError(text, None, f"cannot be used as a {what} file "
+                                         f"({err.strerror or err})") from None
     known = ", ".join(bundled_names())
     raise InputError(text, None, f"no such {what} file, and not a bundled name (bundled: {known})")

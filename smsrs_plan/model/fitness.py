@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .bounds import check_q
 from .cases import Case, Pair
 from .chain import Chain, load_chain
 from .compiled import compile_function
@@ -192,16 +193,17 @@ class Fitness:
         return self.chain.q_max_rad
 
     def __call__(self, q_rad: np.ndarray) -> float:
+        q = check_q(q_rad, self.n_joints)
         self.evaluations += 1
-        return float(_fitness_functions(self.model)[1](np.asarray(q_rad, float), self.target))
+        return float(_fitness_functions(self.model)[1](q, self.target))
 
     def terms(self, q_rad: np.ndarray) -> tuple[float, float, float]:
         """(f, f_pose, f_ca) at one point; not counted as an evaluation."""
-        f, fp, fc = _fitness_functions(self.model)[0](np.asarray(q_rad, float), self.target)
+        f, fp, fc = _fitness_functions(self.model)[0](check_q(q_rad, self.n_joints), self.target)
         return float(f), float(fp), float(fc)
 
     def batch(self, Q_rad: np.ndarray) -> np.ndarray:
-        Q = np.atleast_2d(np.asarray(Q_rad, dtype=float))
+        Q = check_q(Q_rad, self.n_joints, "Q_rad", batch=True, finite=False)
         n = Q.shape[0]
         self.evaluations += n
         chunk = compiled_chunk(self.model) if self.compiled else None
@@ -215,7 +217,7 @@ class Fitness:
 
     def clearances_m(self, q_rad: np.ndarray) -> np.ndarray:
         """Surface gap of every module pair (``model.module_pairs`` order), metres; < 0 overlaps."""
-        d2 = self.model.kin.sq_distance_function(np.asarray(q_rad, float))
+        d2 = self.model.kin.sq_distance_function(check_q(q_rad, self.n_joints))
         return np.sqrt(np.array(d2).ravel()) - self.model.min_distance
 
 

@@ -24,7 +24,9 @@ from scipy.optimize import OptimizeResult
 from ..model.chain import Chain
 from ..model.kinematics import pair_index, lipschitz_matrix, pair_clearances_m
 
-__all__ = ["MotionCheck", "check_segment", "check_path"]
+__all__ = ["MotionCheck", "check_segment", "check_path", "CLEARANCE_TOL_M"]
+
+CLEARANCE_TOL_M = 1e-9  # below this clearance the advancement stops (see check_path)
 
 
 class MotionCheck(OptimizeResult):
@@ -46,7 +48,7 @@ def check_segment(chain: Chain, q0_rad: np.ndarray, q1_rad: np.ndarray, **option
     return check_path(chain, np.vstack([q0_rad, q1_rad]), **options)
 
 
-def check_path(chain: Chain, waypoints_rad: np.ndarray, *, clearance_tol_m: float = 1e-9,
+def check_path(chain: Chain, waypoints_rad: np.ndarray, *, clearance_tol_m: float = CLEARANCE_TOL_M,
                max_checks: int = 20_000) -> MotionCheck:
     """Check the piecewise straight path through ``waypoints_rad`` (K, n_joints), segment by segment.
 

@@ -1,10 +1,11 @@
 """The files of a plan (trajectory.csv, plan.json, the plots) and how they are put in place.
 
 Degrees in the files (they are meant for people and control engineers), joint-vector order of docs/design.md.
-:func:`write_plan_files` puts the whole set in place or nothing: every file goes through
-:func:`~smsrs_plan.fileio.write_atomic`; a new output folder is filled under a temporary name and
-renamed into place; in an existing folder the old ``plan.json`` is removed first and the new one
-written last, so a folder with a ``plan.json`` always holds a complete plan.
+:func:`write_plan_files` puts the whole set in place or nothing
+(:func:`~smsrs_plan.model.files.write_folder`): the folder is written complete under a temporary
+sibling name and renamed into place; an existing plan folder is swapped with it atomically, so a
+kill at any moment leaves the old complete plan or the new one. :func:`check_plan_dir` checks
+``--out`` before any computation.
 """
 
 from __future__ import annotations
@@ -13,17 +14,16 @@ import io
 import math
 import os
 import platform
-import shutil
-import tempfile
 from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 
-from ..model.files import write_atomic
+from ..model.files import check_output_dir, write_folder
 from .pipeline import PlanResult
 
-__all__ = ["trajectory_csv", "plan_document", "package_versions", "write_plan_files", "PLAN_FILES"]
+__all__ = ["trajectory_csv", "plan_document", "package_versions", "write_plan_files",
+           "check_plan_dir", "PLAN_FILES"]
 
 PLAN_FILES = ("trajectory.csv", "configuration.png", "trajectory.png", "plan.json")  # plan.json last
 _PACKAGES = ("smsrs-plan", "numpy", "scipy", "casadi", "cma", "ruckig", "matplotlib")
@@ -120,27 +120,14 @@ def plan_document(res: PlanResult) -> dict:
     }
 
 
+def check_plan_dir(out_dir: str | os.PathLike) -> Path:
+    """OutputError now, before any computation, if ``out_dir`` cannot receive a plan: a file or
+    dangling link in the way, no permission, a read-only file system, a name too long, or an
+    existing folder holding something else than a plan's files."""
+    return check_output_dir(out_dir, replaceable=PLAN_FILES)
+
+
 def write_plan_files(out_dir: str | os.PathLike, files: dict[str, bytes | str]) -> Path:
-    """Put ``files`` (name → content) into ``out_dir``, all or nothing (see the module docstring)."""
-    out = Path(out_dir)
-    names = [n for n in files if n != "plan.json"] + (["plan.json"] if "plan.json" in files else [])
-    if not out.exists():
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-        umask = os.umask(0o022)
-        os.umask(umask)
-        try:
-            os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the folder is an output
-            for name in names:
-                write_atomic(tmp / name, files[name])
-            os.rename(tmp, out)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
-        return out
-    if not out.is_dir():
-        raise NotADirectoryError(f"{out} exists and is not a folder")
-    (out / "plan.json").unlink(missing_ok=True)
-    for name in names:
-        write_atomic(out / name, files[name])
-    return out
+    """Put ``files`` (name → content) into ``out_dir``, all or nothing (see the module docstring);
+    an existing ``out_dir`` is replaced only when it holds nothing but a plan's files."""
+    return write_folder(out_dir, files, replaceable=PLAN_FILES)

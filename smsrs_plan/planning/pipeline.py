@@ -22,10 +22,11 @@ import numpy as np
 from scipy.optimize import OptimizeResult
 
 from ..ik.nearest import nearest_solution
-from ..ik.solve import IKResult, default_compiled, result_at, solve_fitness
+from ..ik.solve import IKResult, check_options, default_compiled, result_at, solve_fitness
 from ..model.cases import case_from_document, state_from_document
 from ..model.chain import Chain, load_chain
-from ..model.files import Fields, InputError, read_document, resolve_file
+from ..model import bounds
+from ..model.files import Fields, InputError, printable, read_document, resolve_file
 from ..model.fitness import Fitness, build_fitness
 from ..model.kinematics import kinematics, module_pairs, pair_clearances_m
 from .motion_check import MotionCheck, check_segment
@@ -69,7 +70,7 @@ class PlanResult(OptimizeResult):
 
 
 def _stem(ref: str) -> str:
-    name = Path(ref).name
+    name = printable(Path(ref).name)
     for suffix in (".toml", ".json"):
         if name.endswith(suffix):
             return name[: -len(suffix)]
@@ -118,12 +119,17 @@ def _state_endpoint(ref: str | os.PathLike, path: Path, doc: dict, chain: Chain,
 
 
 def _check_state(chain: Chain, q: np.ndarray, source: Path, role: str) -> None:
+    """One rule for touching: a state whose closest pair is nearer than
+    ``bounds.STATE_CLEARANCE_M`` (1 µm, a thousand times the clearance below which the motion
+    check stops) is refused here, so every accepted state is one the motion check can leave."""
     c = pair_clearances_m(chain, q)
     k = int(np.argmin(c))
-    if c[k] <= 0:
+    if c[k] < bounds.STATE_CLEARANCE_M:
         i, j = _pair_names(chain, k)
-        raise InputError(source, "q_deg", f"modules {i} and {j} overlap (clearance {c[k] * 1e3:.1f} "
-                                          f"mm): the {role} must be collision-free")
+        what = "overlap" if c[k] <= 0 else "touch"
+        raise InputError(source, "q_deg", f"modules {i} and {j} {what} (clearance {c[k]:.3g} m, "
+                                          f"less than {bounds.STATE_CLEARANCE_M:g} m): the {role} "
+                                          "must be collision-free")
 
 
 def _pair_names(chain: Chain, k: int) -> tuple[str, str]:
@@ -153,6 +159,13 @@ def plan(start: str | os.PathLike, goal: str | os.PathLike, *,
     """
     if ik_select not in IK_SELECT:
         raise ValueError(f"ik_select must be one of {IK_SELECT}, not {ik_select!r}")
+    check_options(method=method, seed=seed, iterations=iterations, ftol=0.0, n_polish=1,
+                  n_starts=1, reached_tol=1.0, time_budget_s=None)
+    bounds.check_real(dt_s, "dt_s", minimum=bounds.DT_MIN_S, maximum=bounds.DT_MAX_S)
+    bounds.check_real(fitness_tol, "fitness_tol", minimum=0.0)
+    for ref, name in ((start, "start"), (goal, "goal")):
+        if not isinstance(ref, (str, os.PathLike)):
+            raise TypeError(f"{name} must be a bundled name or a file, not {type(ref).__name__}")
     t0 = time.perf_counter()
     s_kind, s_path, s_doc = resolve_endpoint(start, role="start")
     g_kind, g_path, g_doc = resolve_endpoint(goal, role="goal")

@@ -16,7 +16,9 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 from scipy.optimize import OptimizeResult
 
+from ..model import bounds
 from ..model.chain import Chain
+from ..model.files import InputError
 
 __all__ = ["TrajectoryResult", "segment", "plan_trajectory"]
 
@@ -58,15 +60,21 @@ def segment(q0_rad: np.ndarray, q1_rad: np.ndarray, *, velocity_max_rad_s: np.nd
     result = Ruckig(n).calculate(inp, traj)
     if result not in (Result.Working, Result.Finished):
         raise RuntimeError(f"ruckig could not compute the segment: {result}")
+    if not np.isfinite(traj.duration):
+        raise RuntimeError(f"ruckig gave a segment of duration {traj.duration}")
     return traj
 
 
-def plan_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: float = 0.1) -> TrajectoryResult:
+def plan_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: float = 0.1,
+                    max_samples: int = bounds.MAX_SAMPLES) -> TrajectoryResult:
     """Rest-to-rest ruckig segments through ``waypoints_rad`` (K, n_joints), sampled every ``dt_s``.
 
     The limits are the chain's per-joint velocity, acceleration and jerk limits. The first sample
     is the first waypoint and the last sample the last waypoint, exactly (ruckig reaches them to
     rounding; the end points are set to the waypoints' values).
+
+    A trajectory that would need more than ``max_samples`` samples at ``dt_s`` raises InputError
+    (source ``--dt``) before any sample is made.
     """
     if not dt_s > 0:
         raise ValueError(f"dt_s must be positive, not {dt_s}")
@@ -77,6 +85,10 @@ def plan_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: float = 0.
     durations = np.array([tr.duration for tr in trajs])
     starts = np.r_[0.0, np.cumsum(durations)[:-1]] if trajs else np.zeros(0)
     total = float(durations.sum())
+    if total / dt_s + 2 > max_samples:
+        raise InputError("--dt", None, f"the motion lasts {total:.6g} s: sampled every {dt_s:g} s "
+                                       f"that is {total / dt_s + 1:.3g} samples, more than the "
+                                       f"maximum of {max_samples}; use a larger --dt (dt_s)")
     n_steps = int(np.floor(total / dt_s + 1e-9))
     t = np.arange(n_steps + 1) * dt_s
     if total - t[-1] > 1e-9 * max(1.0, total):
