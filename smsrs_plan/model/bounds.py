@@ -32,8 +32,8 @@ RATE_LIMITS = {              # per-joint limits (deg/s, deg/s², deg/s³): (min,
     "acceleration_max_deg_s2": (0.01, 36_000.0),
     "jerk_max_deg_s3": (0.01, 360_000.0),
 }
-MAX_MODULES = 32             # modules in a chain (the default has 9)
-MAX_JOINTS = 96              # actuated joints (the default has 24; three per module joint)
+MAX_MODULES = 17             # modules in a chain: the base and 16 (the default has 9)
+MAX_JOINTS = 48              # actuated joints (the default has 24: three per neighbour pair)
 MAX_ROWS_PER_SIDE = 128      # D-H rows of one side, fixed rows included
 
 # --- the case file ----------------------------------------------------------------------------

@@ -88,7 +88,7 @@ def project_rotation(R: np.ndarray, *, source: str = "", where: str = "") -> tup
 
 
 def _check_translation(T: np.ndarray, source: str, where: str) -> None:
-    distance = float(np.linalg.norm(T[:3, 3]))
+    distance = math.hypot(*T[:3, 3])
     if not distance <= bounds.POSITION_MAX_M:
         raise InputError(source, where, f"translation is {distance:.3g} m from the inertial origin, "
                                         f"more than the {bounds.POSITION_MAX_M:g} m this planner "
