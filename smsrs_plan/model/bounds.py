@@ -14,8 +14,6 @@ from __future__ import annotations
 import math
 import numbers
 
-import numpy as np
-
 __all__ = ["LENGTH_MAX_M", "RADIUS_MIN_M", "RADIUS_MAX_M", "ANGLE_MAX_DEG", "RATE_LIMITS",
            "POSITION_MAX_M", "MAX_MODULES", "MAX_JOINTS", "MAX_ROWS_PER_SIDE", "DT_MIN_S",
            "DT_MAX_S", "MAX_SAMPLES", "MAX_ITERATIONS", "MAX_RUNS", "MAX_EVALUATIONS",
@@ -93,10 +91,12 @@ def check_real(value, name: str, *, minimum: float | None = None, maximum: float
 
 
 def check_q(q_rad, n_joints: int, name: str = "q_rad", *, batch: bool = False,
-            finite: bool = True) -> np.ndarray:
+            finite: bool = True):
     """Joint angles as a float array: ``(n_joints,)``, or ``(N, n_joints)`` with ``batch``
     (a single vector is then one row); finite unless ``finite=False``. ValueError naming
     ``name`` otherwise."""
+    import numpy as np  # here, not at import: the command line's --help needs no numpy
+
     try:
         q = np.asarray(q_rad, dtype=float)
     except (TypeError, ValueError):
