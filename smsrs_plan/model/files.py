@@ -15,9 +15,10 @@ import shutil
 import tempfile
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = ["InputError", "OutputError", "read_document", "Fields", "write_atomic", "bundled_dir", "bundled_names",
            "resolve_file", "is_bundled_name", "printable", "check_output_dir", "write_folder"]
@@ -187,6 +188,8 @@ class Fields:
 
     def array(self, key: str, shape: tuple[int, ...]) -> np.ndarray:
         """A nested list of finite numbers of exactly ``shape``."""
+        import numpy as np  # here, not at import: the command line's --help needs no numpy
+
         value = self._get(key, _REQUIRED)
         try:
             arr = np.array(value, dtype=object)
@@ -436,7 +439,8 @@ def resolve_file(name_or_path: str | os.PathLike, *, what: str, relative_to: Pat
     The rule: a bundled name (``case1``, ``smsrs9``: no folder, no suffix) is always the bundled
     file, whatever lies in the working folder (write ``./case1`` for a file of that name); any
     other value is a path, relative to ``relative_to`` when given (the folder of the file that
-    names it), else to the working folder.
+    names it), else to the working folder -- except that ``case1.toml``, when no such file
+    exists there, is the bundled one too.
     """
     text = os.fspath(name_or_path)
     if isinstance(text, bytes):
@@ -457,5 +461,7 @@ def resolve_file(name_or_path: str | os.PathLike, *, what: str, relative_to: Pat
         except OSError as err:  # a name too long, a loop of links ...
             raise InputError(text, None, f"cannot be used as a {what} file "
                                          f"({err.strerror or err})") from None
+    if "/" not in text and os.sep not in text and text.endswith(".toml") and is_bundled_name(text[:-5]):
+        return bundled_dir() / text  # case1.toml with no such file here: the bundled one
     known = ", ".join(bundled_names())
     raise InputError(text, None, f"no such {what} file, and not a bundled name (bundled: {known})")

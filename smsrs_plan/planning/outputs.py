@@ -129,5 +129,6 @@ def check_plan_dir(out_dir: str | os.PathLike) -> Path:
 
 def write_plan_files(out_dir: str | os.PathLike, files: dict[str, bytes | str]) -> Path:
     """Put ``files`` (name → content) into ``out_dir``, all or nothing (see the module docstring);
-    an existing ``out_dir`` is replaced only when it holds nothing but a plan's files."""
-    return write_folder(out_dir, files, replaceable=PLAN_FILES)
+    an existing ``out_dir`` is replaced only when it holds nothing but a plan's files (those of
+    PLAN_FILES and of ``files``)."""
+    return write_folder(out_dir, files, replaceable=tuple(dict.fromkeys([*PLAN_FILES, *files])))
