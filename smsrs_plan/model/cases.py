@@ -20,7 +20,7 @@ from .chain import Chain, load_chain
 from .files import Fields, InputError, read_document, resolve_file
 
 __all__ = ["Target", "Case", "Pair", "load_case", "case_from_document", "make_case", "task_pairs",
-           "load_state", "state_from_document",
+           "load_state", "state_from_document", "chain_file",
            "project_rotation", "ERROR_KINDS"]
 
 ERROR_KINDS = ("pose", "position", "attitude")
@@ -201,7 +201,16 @@ def make_case(targets: dict[str, np.ndarray], error: str = "pose", *, chain: Cha
 
 
 def _chain_path(chain_ref: str, case_path: Path) -> str:
-    return str(resolve_file(chain_ref, what="chain", relative_to=case_path.parent).resolve())
+    return str(chain_file(chain_ref, case_path))
+
+
+def chain_file(chain_ref: str, doc_path: Path) -> Path:
+    """The chain file a document at ``doc_path`` names in its ``chain`` field (resolved); an
+    error names that document and the field."""
+    try:
+        return resolve_file(chain_ref, what="chain", relative_to=Path(doc_path).parent).resolve()
+    except InputError as err:
+        raise InputError(doc_path, "chain", f"{chain_ref!r}: {err.problem}") from None
 
 
 def task_pairs(chain: Chain, case: Case) -> list[Pair]:

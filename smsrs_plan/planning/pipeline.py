@@ -23,7 +23,7 @@ from scipy.optimize import OptimizeResult
 
 from ..ik.nearest import nearest_solution
 from ..ik.solve import IKResult, check_options, default_compiled, result_at, solve_fitness
-from ..model.cases import case_from_document, state_from_document
+from ..model.cases import case_from_document, chain_file, state_from_document
 from ..model.chain import Chain, load_chain
 from ..model import bounds
 from ..model.files import Fields, InputError, printable, read_document, resolve_file
@@ -100,7 +100,7 @@ def _chain_for(chain, docs: list[tuple[Path, dict]]) -> Chain:
     for path, doc in docs:
         if "chain" in doc:
             f = Fields(path, doc)
-            ref = resolve_file(f.string("chain"), what="chain", relative_to=path.parent).resolve()
+            ref = chain_file(f.string("chain"), path)
             named.append((path, ref))
     refs = {ref for _, ref in named}
     if len(refs) > 1:

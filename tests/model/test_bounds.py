@@ -56,6 +56,8 @@ CASE_REPRODUCERS = [
     ("target translation 2e3 m", lambda d: _set(d, ["targets", 1, "T_inertial_m", 2, 3], 2e3),
      "1000 m"),
     ("unknown key with a newline", lambda d: _set(d, ["targets", 0, "module\nx"], 1), "module\\nx"),
+    ("chain that names no file (found by hypothesis)", lambda d: _set(d, ["chain"], "0"),
+     "chain: '0': no such chain file"),
 ]
 
 
