@@ -207,3 +207,21 @@ def test_a_write_that_fails_after_the_solve_is_exit_4(tmp_path, monkeypatch, cap
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "No space left on device" in err[0]
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", [["plan", "--from", "current", "--to", "case1"],
+                                     ["bench", "--runs", "1"]])
+def test_a_read_only_file_system_is_found_before_the_work(tmp_path, monkeypatch, capsys, command):
+    """The tests may run as root, for whom chmod 555 is no obstacle: the probe folder's mkdir
+    failing with EROFS stands for the read-only (or full) file system."""
+    from smsrs_plan.model import files
+
+    def read_only(*args, **kwargs):
+        raise OSError(30, "Read-only file system")
+
+    monkeypatch.setattr(files.tempfile, "mkdtemp", read_only)
+    t0 = time.perf_counter()
+    assert cli.main([*command, "--out", str(tmp_path / "o")]) == cli.EXIT_OUTPUT
+    assert time.perf_counter() - t0 < 5
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Read-only file system" in err[0]
