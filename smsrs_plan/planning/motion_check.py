@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import OptimizeResult
+from ..model.result import Result
 
 from ..model.chain import Chain
 from ..model.kinematics import pair_index, lipschitz_matrix, pair_clearances_m
@@ -29,7 +29,7 @@ __all__ = ["MotionCheck", "check_segment", "check_path", "CLEARANCE_TOL_M"]
 CLEARANCE_TOL_M = 1e-9  # below this clearance the advancement stops (see check_path)
 
 
-class MotionCheck(OptimizeResult):
+class MotionCheck(Result):
     """Result of a motion check.
 
     - ``certified``: every pair keeps a positive clearance over the whole motion (guaranteed)
