@@ -94,7 +94,8 @@ def test_a_state_the_rule_accepts_is_one_the_motion_check_leaves(tmp_path):
     near = DATA / "near_state.toml"
     for start, goal in ((near, near), (near, "current"), ("current", near)):
         out = tmp_path / f"o{len(list(tmp_path.iterdir()))}"
-        assert cli.main(["plan", "--from", str(start), "--to", str(goal), "--out", str(out), "-q"]) == 0
+        assert cli.main(["plan", "--from", str(start), "--to", str(goal), "--out", str(out), "-q",
+                         "--no-animation"]) == 0
         doc = json.loads((out / "plan.json").read_text())
         assert doc["collision_free_certified"] and doc["direct_segment_collision_free"]
 

@@ -404,8 +404,7 @@ def write_folder(out: str | os.PathLike, files: dict[str, str | bytes], *,
         _fsync_dir(out.parent)
     except OSError as err:
         shutil.rmtree(tmp, ignore_errors=True)
-        raise OutputError(getattr(err, "filename", None) or out,
-                          f"cannot be written ({_oserror_text(err)})") from None
+        raise OutputError(out, f"cannot be written ({_oserror_text(err)})") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -114,8 +114,8 @@ def test_the_cli_killed_at_random_moments_leaves_a_complete_plan(tmp_path, run_c
             proc.send_signal(signal.SIGKILL)
             proc.wait()
         doc = json.loads((out / "plan.json").read_text())
-        assert sorted(p.name for p in out.iterdir()) == sorted(PLAN_FILES)
-        assert doc["goal"]["name"] in ("current", "goal") and doc["files"] == list(PLAN_FILES)
+        assert sorted(p.name for p in out.iterdir()) == sorted(doc["files"])
+        assert doc["goal"]["name"] in ("current", "goal") and set(PLAN_FILES) <= set(doc["files"])
     assert first["goal"]["name"] == "current"
     assert run_cli(*base[3:], "--to", "current").returncode == 0
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
@@ -203,7 +203,7 @@ def test_a_write_that_fails_after_the_solve_is_exit_4(tmp_path, monkeypatch, cap
 
     monkeypatch.setattr(files, "write_atomic", full)
     out = tmp_path / "o"
-    assert cli.main(["plan", "--from", "current", "--to", "current", "--out", str(out)]) == 4
+    assert cli.main(["plan", "--from", "current", "--to", "current", "--out", str(out), "-q"]) == 4
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "No space left on device" in err[0]
     assert list(tmp_path.iterdir()) == []
