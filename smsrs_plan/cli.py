@@ -30,7 +30,8 @@ EXIT_OK, EXIT_COMPROMISE, EXIT_INPUT, EXIT_NO_PLAN, EXIT_OUTPUT = 0, 1, 2, 3, 4
 EXIT_INTERNAL, EXIT_INTERRUPTED = 70, 130
 EXIT_CODES = {
     EXIT_OK: "done",
-    EXIT_COMPROMISE: "ik: the target cannot be met, the answer is the best compromise",
+    EXIT_COMPROMISE: "ik: the target cannot be met, the answer is the best compromise; "
+                     "plan --strict: the same, and nothing is written",
     EXIT_INPUT: "bad input: one line names the file or option, the field and what is wrong",
     EXIT_NO_PLAN: "plan: no collision-free plan exists (nothing is written)",
     EXIT_OUTPUT: "an output cannot be written (one line: which path, why; nothing is written)",
@@ -47,13 +48,24 @@ def _ik(args: argparse.Namespace) -> int:
 
     chain = load_chain(args.chain) if args.chain else None
     case = load_case(args.case, chain)
-    res = solve_ik(case, chain, method=args.method, seed=args.seed, iterations=args.iterations,
-                   reached_tol=args.reached_tol, time_budget_s=args.time_budget)
+    res = solve_ik(case, chain, method=args.method, seed=args.seed,
+                   iterations=_iterations(args), reached_tol=args.reached_tol,
+                   time_budget_s=args.time_budget, clearance_margin_m=args.clearance_margin_m)
     if args.json:
         print(json.dumps(res.to_json_dict(), indent=2))
     else:
         print(describe(res))
     return EXIT_OK if res.success else EXIT_COMPROMISE
+
+
+def _iterations(args: argparse.Namespace) -> int:
+    """--iterations, saying when the method has no iterations to take."""
+    if args.iterations is None:
+        return DEFAULT_ITERATIONS
+    if args.method == "fast":
+        log.warning("warning: --iterations is ignored by --method fast (it has no global search; "
+                    "--time-budget limits it)")
+    return args.iterations
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -65,8 +77,9 @@ def _bench(args: argparse.Namespace) -> int:
     cases = [c.strip() for c in args.cases.split(",") if c.strip()]
     if not cases:
         raise InputError("--cases", None, "no case given")
+    case_files = {}
     for case in cases:
-        load_case(case)  # bad names fail here, before any run
+        case_files.setdefault(load_case(case).name, case)  # bad names fail here, before any run
     algorithms = parse_algorithms(args.algorithms)
     rows, histories = run_bench(cases, algorithms, runs=args.runs, iterations=args.iterations,
                                 evaluations=args.evaluations, jobs=args.jobs,
@@ -74,7 +87,7 @@ def _bench(args: argparse.Namespace) -> int:
     written = write_outputs(args.out, rows, histories)
     if args.plots:
         from .bench.figures import plot_bench
-        written += plot_bench(args.out)
+        written += plot_bench(args.out, case_files=case_files)
     for path in written:
         print(path)
     return EXIT_OK
@@ -82,17 +95,34 @@ def _bench(args: argparse.Namespace) -> int:
 
 def _plan(args: argparse.Namespace) -> int:
     from .planning.outputs import PLAN_FILES, plan_document, trajectory_csv, write_plan_files
-    from .planning.pipeline import PlanningError, describe_plan, plan
+    from .planning.pipeline import CompromiseError, PlanningError, describe_plan, plan
 
-    out = Path(args.out) if args.out else Path("out") / f"{_stem(args.from_)}-to-{_stem(args.to)}"
-    if out.exists() and not out.is_dir():
+    out = Path(args.out) if args.out else None
+    if out is not None and out.exists() and not out.is_dir():
         raise InputError(out, None, "--out exists and is not a folder")
     try:
         res = plan(args.from_, args.to, chain=args.chain, ik_select=args.ik_select, seed=args.seed,
-                   method=args.method, iterations=args.iterations, dt_s=args.dt)
+                   method=args.method, iterations=_iterations(args), dt_s=args.dt,
+                   clearance_margin_m=args.clearance_margin_m, strict=args.strict,
+                   time_budget_s=args.time_budget)
+    except CompromiseError as err:
+        print(f"smsrs-plan: not planned (--strict): {_one_line(err)}; nothing written",
+              file=sys.stderr)
+        return EXIT_COMPROMISE
     except PlanningError as err:
         print(f"smsrs-plan: no plan: {err}", file=sys.stderr)
         return EXIT_NO_PLAN
+    if res.ik is not None and not res.ik.reached:
+        worst = max(res.ik.pairs, key=lambda p: p["fitness"])
+        log.warning(f"warning: the goal {res.goal.name} is only a best compromise (fitness "
+                    f"{res.ik.fitness:.3e}; {worst['from']} -> {worst['to']} off by "
+                    f"{worst['position_error_m'] * 1e3:.1f} mm, {worst['attitude_error_deg']:.1f} "
+                    "deg); the plan goes there (--strict refuses)")
+    if out is None:
+        out = Path("out") / f"{res.start.name}-to-{res.goal.name}"
+        if out.exists() and not out.is_dir():
+            raise InputError(out, None, "the default output folder exists and is not a folder "
+                                        "(pass --out)")
     from .planning.figures import configuration_figure, png_bytes, trajectory_figure  # matplotlib only here
 
     doc = plan_document(res)
@@ -143,18 +173,49 @@ _positive_int = _whole_number(1, "must be at least 1")
 _seed = _whole_number(0, "must not be negative")
 
 
-def _add_ik_options(parser: argparse.ArgumentParser, *, chain_default: str) -> None:
+DEFAULT_ITERATIONS = 1000  # the paper's
+
+
+def _method_help() -> str:
+    from .search.registry import GLOBAL_METHODS
+
+    names = ", ".join(f"{m.name} ({m.label})" if m.label.lower() != m.name else m.name
+                      for m in GLOBAL_METHODS.values())
+    return ("IK method: fast (default; multistart least-squares screening + IPOPT polish), "
+            "ipopt (IPOPT from uniform random starts), a global method alone: " + names +
+            "; or a global method followed by the IPOPT polish: <method>+ipopt, such as "
+            "shcp+ipopt (the paper's pipeline)")
+
+
+def _non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, not {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, not {text}")
+    return value
+
+
+def _add_ik_options(parser: argparse.ArgumentParser, *, chain_default: str,
+                    margin_default_m: float, margin_why: str) -> None:
     """The options every command that solves an IK shares."""
     from .search.registry import IK_METHODS as METHODS
 
     parser.add_argument("--chain", help=f"chain file or bundled name (default: {chain_default})")
     parser.add_argument("--method", default="fast", choices=METHODS, metavar="METHOD",
-                        help="IK method: fast (default; multistart screening + IPOPT), "
-                             "shcp+ipopt (the paper's SHCP, then IPOPT), or one of "
-                             + ", ".join(m for m in METHODS if m not in ("fast", "shcp+ipopt")))
+                        help=_method_help())
     parser.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
-    parser.add_argument("--iterations", type=_positive_int, default=1000,
-                        help="iterations of the global search (default 1000, as in the paper)")
+    parser.add_argument("--iterations", type=_positive_int, default=None,
+                        help=f"iterations of the global search (default {DEFAULT_ITERATIONS}, as "
+                             "in the paper; --method fast has none and ignores it)")
+    parser.add_argument("--time-budget", type=_positive_float, default=None, metavar="SECONDS",
+                        help="wall time after which no new search stage or start begins (every "
+                             "method; the stage running finishes, so the total can be longer)")
+    parser.add_argument("--clearance-margin-m", type=_non_negative_float, default=margin_default_m,
+                        metavar="METRES",
+                        help="gap every pair of modules that move relative to each other must "
+                             f"keep (default {margin_default_m:g}: {margin_why})")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -197,11 +258,10 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Solve the inverse kinematics of a case (bundled name such as "
                                     "case1, or a path to a case file).")
     ik.add_argument("case", help="bundled case name (case1, case2, case3, contact) or a case file")
-    _add_ik_options(ik, chain_default="the one the case names")
+    _add_ik_options(ik, chain_default="the one the case names", margin_default_m=0.0,
+                    margin_why="the paper's test, spheres apart")
     ik.add_argument("--reached-tol", type=_positive_float, default=1e-10,
                     help="fitness up to which the target counts as reached (default 1e-10)")
-    ik.add_argument("--time-budget", type=_positive_float, default=None, metavar="SECONDS",
-                    help="fast method: start no new search after this wall time")
     ik.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     ik.set_defaults(run=_ik)
 
@@ -211,17 +271,27 @@ def build_parser() -> argparse.ArgumentParser:
                                     "configuration to the configuration a task asks for, and write "
                                     "trajectory.csv, plan.json, configuration.png and trajectory.png.")
     pl.add_argument("--from", dest="from_", required=True, metavar="START",
-                    help="start: 'current' (cases/current.toml), a state file (q_deg), or a case "
-                         "(its IK is solved first)")
+                    help="start: 'current' (cases/current.toml), a state file (q_deg), the "
+                         "plan.json of an earlier plan (its end configuration), or a case (its "
+                         "IK is solved first)")
     pl.add_argument("--to", required=True, metavar="GOAL",
                     help="goal: a case (bundled name or file; its IK is solved) or a state file")
-    pl.add_argument("--out", help="output folder (default out/<from>-to-<to>/)")
+    pl.add_argument("--out", help="output folder (default out/<from>-to-<to>/; a plan.json "
+                                  "start is named after that plan's goal)")
     pl.add_argument("--dt", type=_positive_float, default=0.1,
                     help="trajectory sample period in seconds (default 0.1)")
     pl.add_argument("--ik-select", choices=("nearest", "best"), default="nearest",
                     help="nearest (default): among equally accurate IK solutions the one nearest "
                          "the start; best: the IK's own solution")
-    _add_ik_options(pl, chain_default="the one the files name")
+    from .planning.safety import DEFAULT_CLEARANCE_MARGIN_M  # no solver imported
+
+    _add_ik_options(pl, chain_default="the one the files name",
+                    margin_default_m=DEFAULT_CLEARANCE_MARGIN_M,
+                    margin_why="what a 0.1 deg joint error moves a module 2.9 m out; kept by the "
+                               "IK, the nearest solution, the path and the certified motion")
+    pl.add_argument("--strict", action="store_true",
+                    help="when the goal (or a start case) can be met only as a best compromise: "
+                         "exit 1 and write nothing, instead of planning to the compromise")
     pl.add_argument("--json", action="store_true", help="print plan.json's content on stdout too")
     pl.set_defaults(run=_plan)
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import io
 import itertools
 import os
+import warnings
 from pathlib import Path
 
 import matplotlib
@@ -167,8 +168,14 @@ def _save(fig: Figure, path: Path) -> Path:
     return path
 
 
-def plot_bench(out: str | os.PathLike, *, n_configurations: int = 4) -> list[Path]:
-    """Write every figure of a bench output folder into it; returns the PNG paths."""
+def plot_bench(out: str | os.PathLike, *, n_configurations: int = 4,
+               case_files: dict[str, str | os.PathLike] | None = None) -> list[Path]:
+    """Write every figure of a bench output folder into it; returns the PNG paths.
+
+    ``runs.csv`` names each case by its name; ``case_files`` maps a name to the file (or bundled
+    name) it was read from, for the cases that are not bundled ones (``bench --cases my/case7.toml``).
+    """
+    case_files = case_files or {}
     out = Path(out)
     rows = read_runs(out / "runs.csv")
     written = []
@@ -182,7 +189,9 @@ def plot_bench(out: str | os.PathLike, *, n_configurations: int = 4) -> list[Pat
             if any(a == "shcp" for a, _ in histories):
                 written.append(_save(segments_figure(histories, case=case),
                                      out / f"shcp_segments_{case}.png"))
-        case_obj = load_case(case)
+        with warnings.catch_warnings():  # the bench read this case and said so already
+            warnings.simplefilter("ignore")
+            case_obj = load_case(case_files.get(case, case))
         chain = load_chain(case_obj.chain)
         best: dict[str, dict] = {}
         for r in rows:

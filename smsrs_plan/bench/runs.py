@@ -24,10 +24,11 @@ from __future__ import annotations
 
 import csv
 import io
+import logging
 import math
 import os
-import sys
 import time
+import warnings
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Callable, Iterable
@@ -78,7 +79,9 @@ def _budget(method: str, iterations: int, evaluations: int | None,
 def _run_one(task: tuple) -> tuple[dict, dict | None]:
     """One run in a worker process: (CSV row, history arrays or None)."""
     case_ref, method, seed, iterations, evaluations = task
-    case = load_case(case_ref)
+    with warnings.catch_warnings():  # the command read every case before the runs and said so
+        warnings.simplefilter("ignore")
+        case = load_case(case_ref)
     n_it, options = _budget(method, iterations, evaluations, load_chain(case.chain).n_joints)
     res = solve_ik(case, method=method, seed=seed, iterations=n_it,
                    global_options=options if global_method(method) is not None else None)
@@ -202,4 +205,6 @@ def read_runs(path: str | os.PathLike) -> list[dict]:
 
 
 def progress_to_stderr(line: str) -> None:
-    print(line, file=sys.stderr, flush=True)
+    """One progress line on the ``smsrs_plan`` logger (stderr from the command line; --quiet
+    hides it)."""
+    logging.getLogger("smsrs_plan").info(line)

@@ -31,6 +31,7 @@ starts land in the best basin, so 8 starts all miss it with probability 0.5â¸ â
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 
@@ -67,7 +68,7 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
                min_starts: int = 8, confirm: int = 2, confirm_rtol: float = 1e-3,
                n_candidates: int = 1, n_sample: int = 1024, min_distance_rad: float = 0.3,
                time_budget_s: float | None = None, screen_options: dict | None = None,
-               ipopt_options: dict | None = None) -> MultistartResult:
+               ipopt_options: dict | None = None, x0: np.ndarray | None = None) -> MultistartResult:
     """Multistart least-squares screening + IPOPT polish of the best basins (see module doc).
 
     ``time_budget_s``: wall time after which no new start is screened (the polish of the
@@ -75,6 +76,7 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
     ``n_sample``: uniform points evaluated by the paper fitness (one ``fitness.batch`` call);
     every other start is the next best of them that is more than ``min_distance_rad`` (max
     norm) from the sampled starts already used, the others are fresh uniform points.
+    ``x0``: an initial guess (rad), screened first (it counts as an independent start).
     """
     t0 = time.perf_counter()
     rng = np.random.default_rng([seed, 2])
@@ -90,6 +92,8 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
             best_q, best_f = q, f
 
     starts = _starts(fitness, rng, n_sample, min_distance_rad)
+    if x0 is not None:
+        starts = itertools.chain([np.clip(np.asarray(x0, float), lo, hi)], starts)
     paths = [fitness.model.kin.joints_between(i, j) for i, j in fitness.model.pair_modules]
     best_ls: tuple[float, np.ndarray] | None = None
     for start in range(max_starts):

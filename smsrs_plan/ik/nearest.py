@@ -15,7 +15,8 @@ axis). The errors left (a task with a residual, such as case2) keep their part o
 f_pose (Eqs. 5-9, smooth where the norms are positive) at most its value at ``q_best`` plus
 half of ``fitness_tol``. The collision constraints are the polish's (:mod:`smsrs_plan.polish`),
 with a wider gap: each pair keeps ``clearance_m`` (or its gap at ``q_best`` if that is smaller),
-so moving towards the start does not trade clearance for distance down to contact.
+so moving towards the start does not trade clearance for distance down to contact; no pair
+comes closer than the fitness's clearance margin (``build_fitness(clearance_margin_m=...)``).
 
 The result is never worse by the paper fitness than ``q_best`` beyond ``fitness_tol``: a
 candidate that is, or that overlaps or leaves the limits, is dropped, and without a candidate
@@ -126,9 +127,10 @@ def nearest_solution(fitness: Fitness, q_best_rad: np.ndarray, q_start_rad: np.n
     solver, lbg, ubg, f_rest_fn, d2_fn = _problem(model, exact_p, exact_R, options)
     n_col = d2_fn.size1_out(0)
     if n_col:
-        min_d = np.sqrt(lbg[-n_col:]) - CLEARANCE_MARGIN_M       # r_y + r_r of the kept pairs
+        min_d = model.min_distance[model.kin.moving]             # r_y + r_r of the kept pairs
+        floor = model.clearance_margin_m + CLEARANCE_MARGIN_M    # never closer than the margin
         gap_best = np.sqrt(np.array(d2_fn(q_best)).ravel()) - min_d
-        keep = np.maximum(CLEARANCE_MARGIN_M, np.minimum(clearance_m, gap_best))
+        keep = np.maximum(floor, np.minimum(max(clearance_m, floor), gap_best))
         lbg = np.r_[lbg[:-n_col], (min_d + keep) ** 2]
     f_best = fitness(q_best)
     bound = float(f_rest_fn(q_best, fitness.target)) + 0.5 * fitness_tol

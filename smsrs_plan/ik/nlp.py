@@ -35,10 +35,11 @@ class Problem:
 
 def collision_constraints(model: SymbolicModel) -> tuple[ca.SX, np.ndarray]:
     """Squared distances of the module pairs the joints can move relative to each other
-    (``kinematics.moving``), and their lower bounds ``(r_y + r_r + CLEARANCE_MARGIN_M)²``."""
+    (``kinematics.moving``), and their lower bounds ``(r_y + r_r + margin + CLEARANCE_MARGIN_M)²``
+    (``margin``: the model's ``clearance_margin_m``)."""
     keep = model.kin.moving.tolist()
     g = model.sq_distance[keep] if keep else ca.SX(0, 1)
-    lb = (model.min_distance[keep] + CLEARANCE_MARGIN_M) ** 2
+    lb = (model.collision_distance[keep] + CLEARANCE_MARGIN_M) ** 2
     return g, lb
 
 

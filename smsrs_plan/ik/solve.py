@@ -23,6 +23,7 @@ restarts that get it out (measured: 14 of 40 random starts reach the best basin)
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import time
@@ -33,7 +34,9 @@ from scipy.optimize import OptimizeResult
 from ..model.cases import Case, load_case
 from ..model.chain import Chain, load_chain
 from ..model.fitness import Fitness, build_fitness, pair_errors
-from ..search.registry import GLOBAL_METHODS, IK_METHODS as METHODS
+from ..progress import progress
+from ..search.base import time_limit
+from ..search.registry import GLOBAL_METHODS, IK_METHODS as METHODS, label
 from .multistart import multistart
 from .polish import polish
 
@@ -44,6 +47,7 @@ REACHED_TOL = 1e-10        # default: a paper fitness at most this counts as the
 AT_LIMIT_TOL_RAD = 1e-6    # a joint this close to a limit has that limit active
 CONTACT_TOL_M = 1e-5       # module pairs with a gap below this are in contact
 RESIDUAL_SHARE = 0.01      # pairs carrying at least this share of f_pose are named as residual
+log = logging.getLogger("smsrs_plan.ik")
 
 
 class IKResult(OptimizeResult):
@@ -53,14 +57,18 @@ class IKResult(OptimizeResult):
     - ``fitness`` (Eq. 19), ``f_pose`` (Eq. 16), ``f_ca`` (Eq. 18)
     - ``pairs``: per task pair ``from``, ``to``, ``position_error_m`` (in the ``from`` module's
       frame), ``attitude_error_deg``
-    - ``collision_free``, ``min_clearance_m`` (smallest gap between two bounding spheres)
+    - ``collision_free`` (no two bounding spheres overlap); ``min_clearance_m`` and
+      ``closest_pair``: the smallest gap (m) between the bounding spheres of two modules that
+      the joints move relative to each other (``kinematics(chain).moving``; neighbours keep a
+      fixed gap and are left out), and their names; ``clearance_margin_m``: the gap those pairs
+      had to keep (0: the paper's test) and ``margin_kept`` (``min_clearance_m`` ≥ it)
     - ``evaluations`` (fitness evaluations of the global stage), ``ipopt_iterations``
     - ``timing_s``: ``global``, ``polish``, ``total`` (wall time, seconds)
     - ``history``: the global stage's convergence history (see ``search.SearchResult``); for
       ``"fast"`` ``{"screen": [...]}``, per screened start its least-squares value, fitness and
       IPOPT iterations; ``polish_stages``: what each IPOPT stage reached
-    - ``success``: reached and collision-free (an unreachable target comes back as its best
-      compromise, never as a success); ``message``, ``case``, ``method``, ``seed``
+    - ``success``: reached, collision-free and the margin kept (an unreachable target comes back
+      as its best compromise, never as a success); ``message``, ``case``, ``method``, ``seed``
     - ``reached`` (fitness ≤ ``reached_tol``); ``residual_pairs`` (when not reached: the pairs
       carrying ≥ 1 % of f_pose, largest first, with their ``share``); ``active_joint_limits``
       (joint name, ``min``/``max``, q_deg); ``contacts`` (module pairs whose bounding spheres
@@ -76,6 +84,8 @@ class IKResult(OptimizeResult):
             "q_deg": [float(v) for v in np.degrees(self.q_rad)],
             "fitness": self.fitness, "pose_error": self.f_pose, "collision_penalty": self.f_ca,
             "collision_free": self.collision_free, "min_clearance_m": self.min_clearance_m,
+            "closest_pair": list(self.closest_pair),
+            "clearance_margin_m": self.clearance_margin_m, "margin_kept": self.margin_kept,
             "pairs": self.pairs, "evaluations": int(self.evaluations),
             "ipopt_iterations": int(self.ipopt_iterations),
             "timing_s": dict(self.timing_s), "success": self.success, "message": self.message,
@@ -112,7 +122,8 @@ def solve_ik(case: Case | str | os.PathLike, chain: Chain | str | os.PathLike | 
              ftol: float = 1e-14, n_polish: int = 6, n_starts: int = 10,
              global_options: dict | None = None, ipopt_options: dict | None = None,
              reached_tol: float = REACHED_TOL, time_budget_s: float | None = None,
-             compiled: bool | None = None) -> IKResult:
+             compiled: bool | None = None, q0: np.ndarray | None = None,
+             clearance_margin_m: float = 0.0) -> IKResult:
     """Solve the inverse kinematics of ``case`` on ``chain`` (default: the chain the case names).
 
     Parameters
@@ -129,21 +140,32 @@ def solve_ik(case: Case | str | os.PathLike, chain: Chain | str | os.PathLike | 
     global_options : keyword options of the global algorithm (``smsrs_plan.search.shcp.shcp`` etc.).
     ipopt_options : IPOPT options updating ``polish.IPOPT_OPTIONS``.
     reached_tol : the result's ``reached`` is ``fitness <= reached_tol``.
-    time_budget_s : with ``"fast"``, no new start after this wall time (seconds). ``"fast"``
-        ignores ``iterations``, ``n_polish``, ``n_starts`` and ``global_options``.
+    time_budget_s : wall time (seconds) after which no new stage or start begins, for every
+        method: the global search stops at the end of its iteration, ``"fast"`` screens no new
+        start, the polish takes no new start (the one running finishes, and at least one start
+        is polished). A time-limited run depends on the machine's speed. ``"fast"`` ignores
+        ``iterations``, ``n_polish``, ``n_starts`` and ``global_options``.
     compiled : evaluate the batched fitness as compiled C (``model.fitness.build_fitness``);
         default :func:`default_compiled`.
+    q0 : an initial guess (joint angles, rad, joint-vector order), e.g. the answer of a previous
+        solve or the current configuration: ``"fast"`` screens it first, ``"ipopt"`` and
+        ``"<global>+ipopt"`` polish it first, a global method alone returns it if its search
+        finds nothing better. A guess that already meets the task ends the solve at once.
+    clearance_margin_m : the gap (m, ≥ 0) every pair of modules that the joints move relative to
+        each other must keep; closer counts as a collision (``build_fitness``). Default 0, the
+        paper's test (``smsrs-plan plan`` uses 5 mm).
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
     t_start = time.perf_counter()
     case, chain = _as_case_and_chain(case, chain)
     fitness = build_fitness(case, chain,
-                            compiled=default_compiled(method) if compiled is None else compiled)
+                            compiled=default_compiled(method) if compiled is None else compiled,
+                            clearance_margin_m=clearance_margin_m)
     return solve_fitness(fitness, method=method, seed=seed, iterations=iterations, ftol=ftol,
                          n_polish=n_polish, n_starts=n_starts, global_options=global_options,
                          ipopt_options=ipopt_options, reached_tol=reached_tol,
-                         time_budget_s=time_budget_s, _t_start=t_start)
+                         time_budget_s=time_budget_s, q0=q0, _t_start=t_start)
 
 
 def default_compiled(method: str) -> bool:
@@ -158,15 +180,37 @@ def solve_fitness(fitness: Fitness, *, method: str = "fast", seed: int = 0,
                   iterations: int = 1000, ftol: float = 1e-14, n_polish: int = 6,
                   n_starts: int = 10, global_options: dict | None = None,
                   ipopt_options: dict | None = None, reached_tol: float = REACHED_TOL,
-                  time_budget_s: float | None = None, _t_start: float | None = None) -> IKResult:
+                  time_budget_s: float | None = None, q0: np.ndarray | None = None,
+                  _t_start: float | None = None) -> IKResult:
     """:func:`solve_ik` on a fitness already built (``model.fitness.build_fitness``): the same
     options, for a caller that uses the same fitness afterwards (the planner)."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    if time_budget_s is not None and not (math.isfinite(time_budget_s) and time_budget_s > 0):
+        raise ValueError(f"time_budget_s must be a positive number of seconds, not {time_budget_s}")
+    if q0 is not None:
+        q0 = np.asarray(q0, dtype=float).reshape(-1)
+        if q0.size != fitness.n_joints or not np.all(np.isfinite(q0)):
+            raise ValueError(f"q0 must hold {fitness.n_joints} finite joint angles (rad), "
+                             f"not {q0.size} values")
+        q0 = np.clip(q0, fitness.lower_rad, fitness.upper_rad)
     t_start = time.perf_counter() if _t_start is None else _t_start
+    what = f"IK of {fitness.case.name} ({label(method)})"
+    with progress(what):
+        return _solve_fitness(fitness, method=method, seed=seed, iterations=iterations, ftol=ftol,
+                              n_polish=n_polish, n_starts=n_starts, global_options=global_options,
+                              ipopt_options=ipopt_options, reached_tol=reached_tol,
+                              time_budget_s=time_budget_s, q0=q0, t_start=t_start)
+
+
+def _solve_fitness(fitness: Fitness, *, method: str, seed: int, iterations: int, ftol: float,
+                   n_polish: int, n_starts: int, global_options: dict | None,
+                   ipopt_options: dict | None, reached_tol: float, time_budget_s: float | None,
+                   q0: np.ndarray | None, t_start: float) -> IKResult:
+    deadline = None if time_budget_s is None else t_start + time_budget_s
     if method == "fast":
         fast = multistart(fitness, seed=seed, ftol=ftol, time_budget_s=time_budget_s,
-                          ipopt_options=ipopt_options)
+                          ipopt_options=ipopt_options, x0=q0)
         return _result(fitness, fast.x, method=method, seed=seed, evaluations=fitness.evaluations,
                        ipopt_iterations=fast.ipopt_iterations, history={"screen": fast.screen},
                        polish_stages=fast.polish_stages, reached_tol=reached_tol,
@@ -177,13 +221,18 @@ def solve_fitness(fitness: Fitness, *, method: str = "fast", seed: int = 0,
     q, t_global = None, 0.0
     starts: list[np.ndarray] = []
     if global_name in GLOBAL_METHODS:
-        search = GLOBAL_METHODS[global_name].function(
-            fitness.batch, fitness.lower_rad, fitness.upper_rad, iterations=iterations,
-            seed=seed, **({"ftol": 0.0} | (global_options or {})))
+        with time_limit(None if deadline is None else deadline - time.perf_counter()):
+            search = GLOBAL_METHODS[global_name].function(
+                fitness.batch, fitness.lower_rad, fitness.upper_rad, iterations=iterations,
+                seed=seed, **({"ftol": 0.0} | (global_options or {})))
         q, history, evaluations = search.x, search.history, search.nfev
         t_global = time.perf_counter() - t_start
         if polish_name:
             starts = _diverse_starts(search.population_x, search.population_f, q, n_polish, 0.05)
+        elif q0 is not None and fitness(q0) < search.fun:
+            q = q0  # the guess is better than anything the search found
+    if q0 is not None and (polish_name or global_name == "ipopt"):
+        starts.insert(0, q0)
     if polish_name or global_name == "ipopt":
         # uniform random starts inside the joint limits (Eq. 20), their own seeded stream
         rng = np.random.default_rng([seed, 1])
@@ -192,7 +241,9 @@ def solve_fitness(fitness: Fitness, *, method: str = "fast", seed: int = 0,
     t_polish0 = time.perf_counter()
     stages, ipopt_iterations = [], 0
     best_f = fitness(q) if q is not None else math.inf
-    for x0 in starts:
+    for k, x0 in enumerate(starts):
+        if deadline is not None and k > 0 and time.perf_counter() > deadline:
+            break
         res = polish(fitness, x0, ftol=ftol, ipopt_options=ipopt_options)
         stages.append(res.stages)
         ipopt_iterations += sum(s["iterations"] for s in res.stages)
@@ -231,6 +282,12 @@ def _result(fitness: Fitness, q: np.ndarray, *, reached_tol: float, **extra) -> 
     f, f_pose, f_ca = fitness.terms(q)
     clearance = fitness.clearances_m(q)
     collision_free = bool(np.all(clearance > 0))
+    moving = fitness.model.kin.moving
+    considered = moving if moving.size else np.arange(clearance.size)
+    k_min = int(considered[np.argmin(clearance[considered])])
+    i_min, j_min = fitness.model.module_pairs[k_min]
+    margin = fitness.clearance_margin_m
+    margin_kept = bool(clearance[k_min] >= margin) if margin > 0 else collision_free
     finite = bool(np.isfinite(f))
     reached = bool(finite and f <= reached_tol)
     pairs = pair_errors(fitness, q)
@@ -238,8 +295,15 @@ def _result(fitness: Fitness, q: np.ndarray, *, reached_tol: float, **extra) -> 
         ({"from": p["from"], "to": p["to"], "fitness": p["fitness"], "share": p["fitness"] / f_pose}
          for p in pairs if p["fitness"] >= RESIDUAL_SHARE * f_pose),
         key=lambda p: -p["fitness"])
-    message = ("collision-free solution found" if collision_free else
-               "no collision-free configuration found: modules overlap")
+    names = fitness.chain.module_names
+    if not collision_free:
+        message = "no collision-free configuration found: modules overlap"
+    elif not margin_kept:
+        message = (f"collision-free, but {names[i_min]} and {names[j_min]} are "
+                   f"{clearance[k_min] * 1e3:.3f} mm apart, closer than the "
+                   f"{margin * 1e3:g} mm margin")
+    else:
+        message = "collision-free solution found"
     if not reached:
         where = ", ".join(p["from"] + " -> " + p["to"] for p in residual) or "the collision penalty"
         message += (f"; target not reached (fitness {f:.3e} > {reached_tol:g}): best compromise, "
@@ -247,7 +311,9 @@ def _result(fitness: Fitness, q: np.ndarray, *, reached_tol: float, **extra) -> 
     return IKResult(
         q_rad=np.asarray(q, float), joint_names=fitness.chain.joint_names, fitness=f,
         f_pose=f_pose, f_ca=f_ca, pairs=pairs, collision_free=collision_free,
-        min_clearance_m=float(np.min(clearance)), success=collision_free and reached,
+        min_clearance_m=float(clearance[k_min]), closest_pair=[names[i_min], names[j_min]],
+        clearance_margin_m=margin, margin_kept=margin_kept,
+        success=collision_free and margin_kept and reached,
         message=message, case=fitness.case.name, error_kind=fitness.case.error,
         reached=reached, reached_tol=reached_tol, residual_pairs=residual,
         active_joint_limits=_active_joint_limits(fitness.chain, q),
@@ -273,16 +339,25 @@ def _contacts(fitness: Fitness, clearance_m: np.ndarray) -> list[dict]:
 
 def describe(res: IKResult) -> str:
     """A readable table of an IK result: per pair errors, fitness, clearance, time."""
+    unscored = {"attitude": "position", "position": "attitude"}.get(res.error_kind)
+    mark = {k: " *" if k == unscored else "" for k in ("position", "attitude")}
     lines = [f"case {res.case} ({res.error_kind}), method {res.method}, seed {res.seed}",
-             f"{'pair':<14}{'position error':>18}{'attitude error':>18}",
+             f"{'pair':<14}{'position error' + mark['position']:>18}"
+             f"{'attitude error' + mark['attitude']:>18}",
              f"{'':<14}{'mm':>18}{'deg':>18}"]
     for p in res.pairs:
         lines.append(f"{p['from'] + ' -> ' + p['to']:<14}{p['position_error_m'] * 1e3:>18.6g}"
                      f"{p['attitude_error_deg']:>18.6g}")
+    if unscored:
+        lines.append(f"* {unscored} errors are not scored in {'an' if res.error_kind[0] in 'aeiou' else 'a'}"
+                     f" {res.error_kind} task: they do not count in the fitness")
     t = res.timing_s
+    margin = (f", margin {res.clearance_margin_m * 1e3:g} mm "
+              f"{'kept' if res.margin_kept else 'NOT kept'}" if res.clearance_margin_m > 0 else "")
     lines += [f"fitness {res.fitness:.6e}  (f_pose {res.f_pose:.6e}, f_ca {res.f_ca:g})",
-              f"collision-free: {'yes' if res.collision_free else 'NO'}, "
-              f"min clearance {res.min_clearance_m * 1e3:.3f} mm",
+              f"collision-free: {'yes' if res.collision_free else 'NO'}, min clearance "
+              f"{res.min_clearance_m * 1e3:.3f} mm ({res.closest_pair[0]}-{res.closest_pair[1]}, "
+              f"of the modules that move relative to each other){margin}",
               f"evaluations {res.evaluations}, IPOPT iterations {res.ipopt_iterations}",
               f"time {t['total']:.2f} s (global {t['global']:.2f} s, polish {t['polish']:.2f} s)",
               f"target reached: {'yes' if res.reached else 'NO'} "

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .chain import Chain, load_chain
-from .files import Fields, InputError, read_document, resolve_file
+from .files import Fields, InputError, expect_kind, read_document, resolve_file
 
 __all__ = ["Target", "Case", "Pair", "load_case", "case_from_document", "make_case", "task_pairs",
            "load_state", "state_from_document",
@@ -98,8 +98,7 @@ def _read_target(f: Fields, chain: Chain | None) -> tuple[Target, str | None]:
     R, defect = project_rotation(T[:3, :3], source=f.source, where=f.name("T_inertial_m"))
     note = None
     if defect > 1e-12:
-        note = (f"{f.source}: {f.name('T_inertial_m')} ({module}): rotation projected onto SO(3), "
-                f"it was off by ‖RᵀR − I‖ = {defect:.2e}")
+        note = f"{module} ({f.name('T_inertial_m')}) {defect:.2e}"
     T = T.copy()
     T[:3, :3] = R
     return Target(module, T), note
@@ -117,6 +116,7 @@ def load_case(name_or_path: str | os.PathLike, chain: Chain | None = None) -> Ca
 
 def case_from_document(path: Path, doc: dict, chain: Chain | None = None) -> Case:
     """The case of a document already read from ``path`` (see :func:`load_case`)."""
+    expect_kind(path, doc, "case")
     top = Fields(path, doc)
     top.reject_unknown({"name", "description", "chain", "error", "targets"})
     chain_path = _chain_path(top.string("chain", "smsrs9"), path)
@@ -134,8 +134,9 @@ def case_from_document(path: Path, doc: dict, chain: Chain | None = None) -> Cas
     case = Case(top.string("name", path.stem), str(path), chain_path, error,
                 tuple(targets), str(doc.get("description", "")), tuple(notes))
     case = _with_pairs(case, chain)  # checks the task is well posed on this chain
-    for note in notes:
-        warnings.warn(note, stacklevel=3)
+    if notes:  # one warning per file, however many of its rotations were projected
+        warnings.warn(f"{path}: target rotations projected onto SO(3); ‖RᵀR − I‖ was "
+                      + ", ".join(notes), stacklevel=3)
     return case
 
 
@@ -205,6 +206,7 @@ def load_state(name_or_path: str | os.PathLike, chain: Chain) -> np.ndarray:
 
 def state_from_document(path: Path, doc: dict, chain: Chain) -> np.ndarray:
     """The joint angles (rad) of a state document already read from ``path`` (see :func:`load_state`)."""
+    expect_kind(path, doc, "state")
     top = Fields(path, doc)
     top.reject_unknown({"chain", "q_deg", "description", "name"})
     q_deg = top.array("q_deg", (chain.n_joints,))

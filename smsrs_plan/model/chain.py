@@ -17,7 +17,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .files import Fields, read_document, resolve_file
+from .files import Fields, expect_kind, read_document, resolve_file
 
 __all__ = ["Row", "Module", "Chain", "load_chain", "dh_transform"]
 
@@ -161,6 +161,7 @@ def load_chain(name_or_path: str | os.PathLike = "smsrs9") -> Chain:
 def _load_chain_file(path: str) -> Chain:
     doc = read_document(path)
     top = Fields(path, doc)
+    expect_kind(path, doc, "chain")
     top.reject_unknown({"name", "description", "modules", "side_a", "side_b"})
     name = top.string("name", Path(path).stem)
     rows = {}

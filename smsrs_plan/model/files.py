@@ -17,7 +17,16 @@ from typing import Any
 import numpy as np
 
 __all__ = ["InputError", "OutputError", "read_document", "Fields", "write_atomic", "bundled_dir", "bundled_names",
-           "resolve_file"]
+           "resolve_file", "document_kind", "expect_kind", "KINDS"]
+
+KINDS = ("case", "state", "chain", "plan")
+_KIND_TEXT = {"case": "a case file (targets)", "state": "a state file (joint angles q_deg)",
+              "chain": "a chain file (modules, side_a, side_b)",
+              "plan": "the plan.json of a plan (smsrs-plan plan)"}
+_KIND_USE = {"case": "a case is the task of `smsrs-plan ik` or the --to of `smsrs-plan plan`",
+             "state": "a state is the --from or --to of `smsrs-plan plan`",
+             "chain": "a chain goes to --chain",
+             "plan": "a plan.json is the --from of the next `smsrs-plan plan`"}
 
 
 class InputError(ValueError):
@@ -151,7 +160,7 @@ class Fields:
             arr = None
         if arr is None or arr.shape != shape:
             dims = " x ".join(str(n) for n in shape)
-            raise self.error(key, f"must be a {dims} array of numbers")
+            raise self.error(key, f"must be a {dims} array of numbers, not {_describe_value(value)}")
         flat = [self._check_number(key, v) for v in arr.ravel()]
         return np.array(flat, dtype=float).reshape(shape)
 
@@ -167,6 +176,42 @@ class Fields:
         for key in self.table:
             if key not in known:
                 raise self.error(key, f"is not a known field (known: {', '.join(sorted(known))})")
+
+
+def _describe_value(value: Any) -> str:
+    """What a value that should have been an array is, for an error message."""
+    if isinstance(value, (list, tuple)):
+        try:
+            arr = np.array(value, dtype=object)
+        except ValueError:
+            arr = None
+        if arr is not None and arr.ndim == 1:
+            return f"a list of {len(value)} value{'s' if len(value) != 1 else ''}"
+        if arr is not None:
+            return "a " + " x ".join(str(n) for n in arr.shape) + " array"
+        return f"a list of {len(value)} rows of different lengths"
+    return f"{type(value).__name__} {value!r}"[:80]
+
+
+def document_kind(doc: dict[str, Any]) -> str | None:
+    """Which of :data:`KINDS` a document is, by its fields (None: none of them)."""
+    if "targets" in doc:
+        return "case"
+    if "q_deg" in doc:
+        return "state"
+    if "modules" in doc or "side_a" in doc or "side_b" in doc:
+        return "chain"
+    if isinstance(doc.get("goal"), dict) and "joint_names" in doc:
+        return "plan"
+    return None
+
+
+def expect_kind(path: str | os.PathLike, doc: dict[str, Any], kind: str) -> None:
+    """InputError (one line) when ``doc`` is plainly another kind of file than ``kind``."""
+    found = document_kind(doc)
+    if found is not None and found != kind:
+        raise InputError(path, None, f"is {_KIND_TEXT[found]}, not {_KIND_TEXT[kind]}: "
+                                     f"{_KIND_USE[found]}")
 
 
 def write_atomic(path: str | os.PathLike, data: str | bytes) -> None:
@@ -203,8 +248,31 @@ def bundled_dir() -> Path:
     raise RuntimeError("the bundled cases folder is missing from this installation")
 
 
-def bundled_names() -> list[str]:
-    return sorted(p.stem for p in bundled_dir().glob("*.toml"))
+def bundled_names(kind: str | None = None) -> list[str]:
+    """The bundled files' names, all of them or those of one of :data:`KINDS`."""
+    paths = sorted(bundled_dir().glob("*.toml"))
+    if kind is None:
+        return [p.stem for p in paths]
+    out = []
+    for p in paths:
+        try:
+            if document_kind(read_document(p)) == kind:
+                out.append(p.stem)
+        except InputError:
+            continue
+    return out
+
+
+def _bundled_text(what: str) -> str:
+    """``bundled cases: case1, ...; states: current`` for the kinds ``what`` names."""
+    kinds = [k for k in ("state", "case", "chain") if k in what] or [None]
+    parts = []
+    for kind in kinds:
+        names = bundled_names(kind)
+        label = "bundled" if kind is None else f"{kind}s"
+        parts.append(f"{label}: {', '.join(names) or 'none'}")
+    text = "; ".join(parts)
+    return text if kinds == [None] else "bundled " + text
 
 
 def resolve_file(name_or_path: str | os.PathLike, *, what: str, relative_to: Path | None = None) -> Path:
@@ -225,5 +293,4 @@ def resolve_file(name_or_path: str | os.PathLike, *, what: str, relative_to: Pat
         bundled = bundled_dir() / f"{stem}.toml"
         if bundled.is_file():
             return bundled
-    known = ", ".join(bundled_names())
-    raise InputError(text, None, f"no such {what} file, and not a bundled name (bundled: {known})")
+    raise InputError(text, None, f"no such {what} file, and not a bundled name ({_bundled_text(what)})")

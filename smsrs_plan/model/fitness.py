@@ -8,7 +8,10 @@
   alone for the ``position`` / ``attitude`` kinds (Eq. 9);
 
 ``f_pose`` is their sum (Eq. 16) and ``f_ca = Δ · (number of module pairs whose bounding spheres
-overlap)`` (Eq. 18), a pair colliding when ``‖p_y − p_r‖ ≤ r_y + r_r``.
+overlap)`` (Eq. 18), a pair colliding when ``‖p_y − p_r‖ ≤ r_y + r_r``. With a clearance margin
+``m`` (``build_fitness(..., clearance_margin_m=m)``, default 0: the paper's test) a pair that the
+joints can move relative to each other (``kinematics.moving``) collides when
+``‖p_y − p_r‖ ≤ r_y + r_r + m``: every solver that compares fitness values then keeps the margin.
 
 The desired relative poses enter the CasADi functions as a parameter vector, so one model of a
 chain and a pair structure serves every target.
@@ -69,7 +72,9 @@ class SymbolicModel:
     task pair ``k``: ``p_error[k] = p_k − p̂_k`` (m, in the inner module's frame),
     ``R_relative[k]`` / ``R_desired[k]``, ``sq_position[k] = ‖p_k − p̂_k‖²`` (m²),
     ``sq_attitude[k] = ‖R_k − R̂_k‖_F²``, ``position_scale[k] = ‖p̂_k‖`` (m),
-    ``attitude_scale[k] = ‖R̂_k‖_F``.
+    ``attitude_scale[k] = ‖R̂_k‖_F``. ``clearance_margin_m``: the gap (m) the moving pairs must
+    keep; ``collision_distance``: per module pair the centre distance at or below which it
+    counts as colliding, ``r_y + r_r`` (+ the margin for the moving pairs), metres.
     """
 
     kin: Kinematics
@@ -83,6 +88,7 @@ class SymbolicModel:
     sq_attitude: list
     position_scale: list
     attitude_scale: list
+    clearance_margin_m: float = 0.0
 
     @property
     def chain(self) -> Chain:
@@ -104,6 +110,12 @@ class SymbolicModel:
     def min_distance(self) -> np.ndarray:
         return self.kin.min_distance_m
 
+    @functools.cached_property
+    def collision_distance(self) -> np.ndarray:
+        d = np.array(self.kin.min_distance_m, dtype=float)
+        d[self.kin.moving] += self.clearance_margin_m
+        return d
+
     def pair_fitness(self, f_p, f_R):
         """Eq. (7)-(9) for one pair, from its relative errors (works on SX, MX, floats)."""
         if self.kind == "position":
@@ -115,7 +127,8 @@ class SymbolicModel:
 
 
 @functools.lru_cache(maxsize=64)
-def symbolic_model(chain: Chain, pair_modules: tuple[tuple[int, int], ...], kind: str) -> SymbolicModel:
+def symbolic_model(chain: Chain, pair_modules: tuple[tuple[int, int], ...], kind: str,
+                   clearance_margin_m: float = 0.0) -> SymbolicModel:
     kin = kinematics(chain)
     target = ca.SX.sym("target", TARGET_SIZE * len(pair_modules))
     dp, R_rel, R_des_all, sq_p, sq_R, scale_p, scale_R = [], [], [], [], [], [], []
@@ -132,7 +145,7 @@ def symbolic_model(chain: Chain, pair_modules: tuple[tuple[int, int], ...], kind
         scale_p.append(ca.norm_2(p_des))
         scale_R.append(ca.norm_fro(R_des))
     return SymbolicModel(kin, pair_modules, kind, target, dp, R_rel, R_des_all, sq_p, sq_R,
-                         scale_p, scale_R)
+                         scale_p, scale_R, float(clearance_margin_m))
 
 
 @functools.lru_cache(maxsize=64)
@@ -143,7 +156,7 @@ def _fitness_functions(model: SymbolicModel) -> tuple[ca.Function, ca.Function]:
         f_R = ca.sqrt(model.sq_attitude[k]) / model.attitude_scale[k]
         f_pairs.append(model.pair_fitness(f_p, f_R))
     f_pose = ca.sum1(ca.vertcat(*f_pairs))
-    collides = ca.if_else(model.sq_distance <= model.min_distance ** 2, 1, 0)
+    collides = ca.if_else(model.sq_distance <= model.collision_distance ** 2, 1, 0)
     f_ca = COLLISION_PENALTY * ca.sum1(collides)
     full = ca.Function("fitness", [model.q, model.target], [f_pose + f_ca, f_pose, f_ca],
                        ["q_rad", "target"], ["f", "f_pose", "f_ca"])
@@ -190,6 +203,11 @@ class Fitness:
     @property
     def upper_rad(self) -> np.ndarray:
         return self.chain.q_max_rad
+
+    @property
+    def clearance_margin_m(self) -> float:
+        """The gap (m) the pairs that move relative to each other must keep (0: the paper's)."""
+        return self.model.clearance_margin_m
 
     def __call__(self, q_rad: np.ndarray) -> float:
         self.evaluations += 1
@@ -258,16 +276,21 @@ def _with_buffer(fun: ca.Function, calls: int, threads: int, points: int) -> tup
     return (mapped, *mapped.buffer())
 
 
-def build_fitness(case: Case, chain: Chain | None = None, *, compiled: bool = True) -> Fitness:
+def build_fitness(case: Case, chain: Chain | None = None, *, compiled: bool = True,
+                  clearance_margin_m: float = 0.0) -> Fitness:
     """The fitness of ``case`` on ``chain`` (default: the chain the case names).
 
     ``compiled``: evaluate ``batch`` as compiled C (compiled on first use, then cached on disk).
+    ``clearance_margin_m``: the gap (m, ≥ 0) the pairs that move relative to each other must
+    keep; closer counts as a collision in f_ca (see the module docstring). 0 is the paper's test.
     """
+    if not (math.isfinite(clearance_margin_m) and clearance_margin_m >= 0):
+        raise ValueError(f"clearance_margin_m must be a finite number >= 0, not {clearance_margin_m}")
     chain = chain or load_chain(case.chain)
     pairs = case.pairs_on(chain)
     index = {name: i for i, name in enumerate(chain.module_names)}
     structure = tuple((index[p.inner], index[p.outer]) for p in pairs)
-    model = symbolic_model(chain, structure, case.error)
+    model = symbolic_model(chain, structure, case.error, float(clearance_margin_m))
     return Fitness(chain, case, pairs, model, target_vector(pairs), compiled=compiled)
 
 

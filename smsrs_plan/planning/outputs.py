@@ -102,9 +102,12 @@ def plan_document(res: PlanResult) -> dict:
         "direct_segment_check": res.direct_check.message,
         "path_optimisation": path,
         "collision_free_certified": c.certified,
+        # clearances of the module pairs that move relative to each other (kinematics.moving)
         "min_clearance_m": c.min_clearance_m,
         "clearance_lower_bound_m": c.clearance_lower_bound_m,
         "closest_pair": c.worst_pair,
+        "clearance_margin_m": res.clearance_margin_m,
+        "goal_reached": res.ik.reached if res.ik is not None else True,
         "motion_check": {"message": c.message, "checks": c.n_checks},
         "limits": {
             "q_min_deg": _deg(chain.q_min_rad), "q_max_deg": _deg(chain.q_max_rad),

@@ -88,13 +88,13 @@ def _initial_guesses(chain: Chain, q0: np.ndarray, q1: np.ndarray, n_knots: int,
     return guesses
 
 
-def _shortcut(chain: Chain, W: np.ndarray) -> np.ndarray:
+def _shortcut(chain: Chain, W: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
     """Greedy: from each kept waypoint, jump to the farthest one the straight segment certifies."""
     keep = [0]
     while keep[-1] < len(W) - 1:
         i = keep[-1]
         for j in range(len(W) - 1, i, -1):
-            if j == i + 1 or check_segment(chain, W[i], W[j]).certified:
+            if j == i + 1 or check_segment(chain, W[i], W[j], clearance_margin_m=margin_m).certified:
                 keep.append(j)
                 break
     return W[keep]
@@ -102,10 +102,13 @@ def _shortcut(chain: Chain, W: np.ndarray) -> np.ndarray:
 
 def find_path(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *,
               clearance_m: float = 1e-3, knot_counts: tuple[int, ...] | None = None,
-              n_random: int = 2, seed: int = 0, ipopt_options: dict | None = None) -> PathResult:
+              n_random: int = 2, seed: int = 0, ipopt_options: dict | None = None,
+              clearance_margin_m: float = 0.0) -> PathResult:
     """Certified collision-free waypoints from ``q_start_rad`` to ``q_goal_rad`` (rad), or no success.
 
-    ``clearance_m``: the clearance each optimised sub-segment keeps by construction (metres).
+    ``clearance_margin_m``: the gap (m) every moving pair must keep along the path, certified by
+    the motion check; ``clearance_m``: the clearance beyond that margin each optimised
+    sub-segment keeps by construction (metres), slack for the solver's tolerance.
     For each knot count in turn (default :data:`KNOT_COUNTS`), IPOPT starts from the straight line
     and from ``n_random`` bent lines (random vias drawn from ``seed``); the first answer the
     motion checker certifies wins.
@@ -117,7 +120,8 @@ def find_path(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *,
     rng = np.random.default_rng([seed, 3])
     attempts = []
     for n_knots in knot_counts:
-        solver, lbx, ubx, lbg = _path_problem(chain, n_knots, float(clearance_m), options)
+        solver, lbx, ubx, lbg = _path_problem(chain, n_knots,
+                                              float(clearance_m + clearance_margin_m), options)
         for name, guess in _initial_guesses(chain, q0, q1, n_knots, rng, n_random):
             nodes = np.vstack([q0, guess, q1])
             w0 = np.abs(np.diff(nodes, axis=0)) + 1e-3
@@ -127,12 +131,12 @@ def find_path(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *,
             knots = np.array(sol["x"]).ravel()[:n_knots * q0.size].reshape(n_knots, q0.size)
             knots = np.clip(knots, chain.q_min_rad, chain.q_max_rad)
             W = np.vstack([q0, knots, q1])
-            check = check_path(chain, W)
+            check = check_path(chain, W, clearance_margin_m=clearance_margin_m)
             attempts.append({"knots": n_knots, "initial_guess": name, "status": status,
                              "certified": check.certified})
             if check.certified:
-                W = _shortcut(chain, W)
-                final = check_path(chain, W)
+                W = _shortcut(chain, W, clearance_margin_m)
+                final = check_path(chain, W, clearance_margin_m=clearance_margin_m)
                 return PathResult(success=True, waypoints_rad=W, check=final, knots=n_knots,
                                   attempts=attempts, time_s=time.perf_counter() - t0,
                                   message=f"collision-free path through {len(W) - 2} waypoint(s) "

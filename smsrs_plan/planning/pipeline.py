@@ -1,14 +1,22 @@
 """Reconfiguration planning: from a start configuration to the one a task asks for.
 
-``plan(start, goal)``: start (a state file such as ``cases/current.toml``, or a case whose IK is
+``plan(start, goal)``: start (a state file such as ``cases/current.toml``, the ``plan.json`` of
+an earlier plan — its end configuration —, joint angles in radians, or a case whose IK is
 solved first) → IK of the goal case, preferring among equally accurate solutions the one nearest
-the start (:mod:`smsrs_plan.nearest`) → the straight joint-space segment, certified by
-:mod:`smsrs_plan.motion_check`, or collision-free waypoints from :mod:`smsrs_plan.pathopt` →
-ruckig trajectory (:mod:`smsrs_plan.trajectory`). Angles in radians, the base frame for poses.
+the start (:mod:`smsrs_plan.ik.nearest`) → the straight joint-space segment, certified by
+:mod:`smsrs_plan.planning.motion_check`, or collision-free waypoints from
+:mod:`smsrs_plan.planning.pathopt` → ruckig trajectory (:mod:`smsrs_plan.planning.trajectory`).
+Angles in radians, the base frame for poses.
 
-Errors: :class:`~smsrs_plan.fileio.InputError` for unusable input (a start outside the limits
-or with overlapping modules, an unknown file; the CLI exits 2), :class:`PlanningError` when no
-plan exists (the goal's IK finds no collision-free configuration, no collision-free path; exit 3).
+Every stage keeps ``clearance_margin_m`` (default :data:`DEFAULT_CLEARANCE_MARGIN_M`) between
+the modules that the joints move relative to each other: the goal's IK, the nearest solution,
+the path and the certified motion check.
+
+Errors: :class:`~smsrs_plan.model.files.InputError` for unusable input (a start outside the
+limits, with overlapping modules or closer than the margin, an unknown file; the CLI exits 2),
+:class:`PlanningError` when no plan exists (the goal's IK finds no configuration keeping the
+margin, no certified path; exit 3), and its kind :class:`CompromiseError` when ``strict`` asks for
+a goal that is met and the IK found only a compromise (exit 1).
 """
 
 from __future__ import annotations
@@ -23,16 +31,19 @@ from scipy.optimize import OptimizeResult
 
 from ..ik.nearest import nearest_solution
 from ..ik.solve import IKResult, default_compiled, result_at, solve_fitness
-from ..model.cases import case_from_document, state_from_document
+from ..model.cases import Case, case_from_document, state_from_document
 from ..model.chain import Chain, load_chain
 from ..model.files import Fields, InputError, read_document, resolve_file
 from ..model.fitness import Fitness, build_fitness
 from ..model.kinematics import kinematics, module_pairs, pair_clearances_m
+from ..progress import progress
 from .motion_check import MotionCheck, check_segment
 from .pathopt import find_path
+from .safety import DEFAULT_CLEARANCE_MARGIN_M
 from .trajectory import plan_trajectory
 
-__all__ = ["PlanningError", "PlanResult", "Endpoint", "resolve_endpoint", "plan", "describe_plan", "IK_SELECT"]
+__all__ = ["PlanningError", "CompromiseError", "PlanResult", "Endpoint", "resolve_endpoint", "plan",
+           "describe_plan", "IK_SELECT", "DEFAULT_CLEARANCE_MARGIN_M"]
 
 IK_SELECT = ("nearest", "best")
 
@@ -41,9 +52,20 @@ class PlanningError(RuntimeError):
     """No plan exists for the given start and goal (the CLI prints the message and exits 3)."""
 
 
+class CompromiseError(PlanningError):
+    """``plan(..., strict=True)``: the IK of a case met its task only as a best compromise (the
+    CLI's ``--strict`` prints the message, writes nothing and exits 1). ``ik`` is that IKResult."""
+
+    def __init__(self, message: str, ik: IKResult):
+        super().__init__(message)
+        self.ik = ik
+
+
 class Endpoint(OptimizeResult):
-    """A start or goal as given: ``name`` (what the user typed, or the file stem), ``kind``
-    (``state`` or ``case``), ``source`` (the file), ``case`` (for a case) or ``q_rad`` (a state)."""
+    """A start or goal as given: ``name`` (what the user typed, the file stem, or for a plan the
+    name of its goal), ``kind`` (``state``, ``case`` or ``plan``: the end configuration of an
+    earlier plan), ``source`` (the file, ``(joint array)`` or ``(PlanResult)``), ``case`` (for
+    a case) or ``q_rad`` (the others)."""
 
 
 class PlanResult(OptimizeResult):
@@ -56,7 +78,9 @@ class PlanResult(OptimizeResult):
     - ``direct``: the straight segment from start to goal is certified collision-free;
       ``direct_check``: its MotionCheck; ``path``: the PathResult when it was not
     - ``waypoints_rad`` (K, n_joints); ``trajectory``: TrajectoryResult (samples, duration)
-    - ``check``: MotionCheck of the whole motion; ``sample_clearance_m``: smallest pair
+    - ``check``: MotionCheck of the whole motion (its clearance is that of the pairs that move
+      relative to each other, ``kinematics(chain).moving``, and its closest pair);
+      ``clearance_margin_m``: the gap every stage kept; ``sample_clearance_m``: smallest pair
       clearance at each trajectory sample (m); ``sample_clearance_varying_m``: the same over
       the pairs whose distance the joints can change (neighbours keep theirs)
     - ``joint_motion_rad`` = q_goal − q_start; ``chain``; ``seed``; ``method``; ``iterations``;
@@ -76,20 +100,40 @@ def _stem(ref: str) -> str:
     return name
 
 
+def _is_plan(doc: dict) -> bool:
+    return isinstance(doc.get("goal"), dict) and "q_deg" in doc["goal"] and "joint_names" in doc
+
+
 def resolve_endpoint(ref: str | os.PathLike, *, role: str) -> tuple[str, Path, dict]:
     """``(kind, path, document)`` of a start/goal reference: a bundled name or a file.
 
-    A file with ``q_deg`` is a state, one with ``targets`` a case. ``role`` (``start``/``goal``)
-    names it in errors.
+    A file with ``q_deg`` is a state, one with ``targets`` a case, a ``plan.json`` (written by
+    ``smsrs-plan plan``) a plan, whose end configuration is a start. ``role``
+    (``start``/``goal``) names it in errors.
     """
-    path = resolve_file(ref, what=f"{role} (state or case)")
+    what = "start (state, case or plan.json)" if role == "start" else f"{role} (case or state)"
+    path = resolve_file(ref, what=what)
     doc = read_document(path)
     if "q_deg" in doc:
         return "state", path, doc
     if "targets" in doc:
         return "case", path, doc
-    raise InputError(path, None, f"the {role} must be a state file (with q_deg) or a case file "
-                                 "(with targets)")
+    if _is_plan(doc):
+        if role != "start":
+            raise InputError(path, None, "is the plan.json of a plan: it can be the start of the "
+                                         "next plan (its end configuration), not a goal")
+        return "plan", path, doc
+    raise InputError(path, None, f"the {role} must be a state file (with q_deg), a case file "
+                                 "(with targets)" + (" or a plan.json" if role == "start" else ""))
+
+
+def _plan_chain_ref(path: Path, doc: dict) -> Path:
+    """The chain a plan.json was made on: its recorded source file, else its name (bundled)."""
+    f = Fields(path, doc.get("chain") if isinstance(doc.get("chain"), dict) else {}, "chain")
+    source = doc.get("chain", {}).get("source") if isinstance(doc.get("chain"), dict) else None
+    if isinstance(source, str) and Path(source).is_file():
+        return Path(source).resolve()
+    return resolve_file(f.string("name"), what="chain").resolve()
 
 
 def _chain_for(chain, docs: list[tuple[Path, dict]]) -> Chain:
@@ -97,7 +141,13 @@ def _chain_for(chain, docs: list[tuple[Path, dict]]) -> Chain:
         return chain if isinstance(chain, Chain) else load_chain(chain)
     named = []
     for path, doc in docs:
-        if "chain" in doc:
+        if isinstance(doc, Chain):
+            named.append((path, Path(doc.source).resolve()))
+        elif isinstance(doc, Case):
+            named.append((path, Path(doc.chain).resolve()))
+        elif _is_plan(doc):
+            named.append((path, _plan_chain_ref(path, doc)))
+        elif "chain" in doc:
             f = Fields(path, doc)
             ref = resolve_file(f.string("chain"), what="chain", relative_to=path.parent).resolve()
             named.append((path, ref))
@@ -110,20 +160,64 @@ def _chain_for(chain, docs: list[tuple[Path, dict]]) -> Chain:
 
 
 def _state_endpoint(ref: str | os.PathLike, path: Path, doc: dict, chain: Chain,
-                    role: str) -> tuple[np.ndarray, Endpoint]:
+                    role: str, margin_m: float) -> tuple[np.ndarray, Endpoint]:
     """A state file as start or goal: its joint angles (rad), checked, and its Endpoint."""
     q = state_from_document(path, doc, chain)
-    _check_state(chain, q, path, role)
+    _check_state(chain, q, path, role, margin_m)
     return q, Endpoint(name=_stem(str(ref)), kind="state", source=str(path), q_rad=q)
 
 
-def _check_state(chain: Chain, q: np.ndarray, source: Path, role: str) -> None:
+def _plan_endpoint(path: Path, doc: dict, chain: Chain, margin_m: float) -> tuple[np.ndarray, Endpoint]:
+    """The end configuration of an earlier plan (its plan.json) as a start, checked."""
+    names = doc.get("joint_names")
+    if list(names) != list(chain.joint_names):
+        raise InputError(path, "joint_names", f"the plan was made on a chain with other joints than "
+                                              f"{chain.name}'s ({len(names)} joints)")
+    goal = Fields(path, doc["goal"], "goal")
+    q_deg = goal.array("q_deg", (chain.n_joints,))
+    q = np.radians(q_deg)
+    bad = np.flatnonzero(~chain.within_limits(q))
+    if bad.size:
+        i = int(bad[0])
+        raise goal.error("q_deg", f"joint {chain.joint_names[i]} = {q_deg[i]:g} deg is outside its "
+                                  "limits")
+    _check_state(chain, q, path, "start", margin_m, field="goal.q_deg")
+    name = doc["goal"].get("name") if isinstance(doc["goal"].get("name"), str) else path.parent.name
+    return q, Endpoint(name=name, kind="plan", source=str(path), q_rad=q)
+
+
+def _array_endpoint(value, chain: Chain, role: str, margin_m: float) -> tuple[np.ndarray, Endpoint]:
+    """Joint angles given in code (rad) as start or goal, checked."""
+    q = np.asarray(value, dtype=float).reshape(-1)
+    if q.size != chain.n_joints or not np.all(np.isfinite(q)):
+        raise ValueError(f"the {role} as joint angles must hold {chain.n_joints} finite values (rad), "
+                         f"not {q.size}")
+    bad = np.flatnonzero(~chain.within_limits(q))
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(f"the {role}'s joint {chain.joint_names[i]} = {math.degrees(q[i]):g} deg is "
+                         "outside its limits")
+    _check_state(chain, q, f"{role} (joint array)", role, margin_m, field=None)
+    return q, Endpoint(name=role, kind="state", source="(joint array)", q_rad=q)
+
+
+def _check_state(chain: Chain, q: np.ndarray, source, role: str, margin_m: float = 0.0,
+                 field: str | None = "q_deg") -> None:
     c = pair_clearances_m(chain, q)
     k = int(np.argmin(c))
     if c[k] <= 0:
         i, j = _pair_names(chain, k)
-        raise InputError(source, "q_deg", f"modules {i} and {j} overlap (clearance {c[k] * 1e3:.1f} "
-                                          f"mm): the {role} must be collision-free")
+        raise InputError(source, field, f"modules {i} and {j} overlap (clearance {c[k] * 1e3:.1f} "
+                                        f"mm): the {role} must be collision-free")
+    moving = kinematics(chain).moving
+    if margin_m > 0 and moving.size:
+        k = int(moving[np.argmin(c[moving])])
+        if c[k] < margin_m:
+            i, j = _pair_names(chain, k)
+            raise InputError(source, field, f"modules {i} and {j} are {c[k] * 1e3:.3f} mm apart, "
+                                            f"closer than the {margin_m * 1e3:g} mm clearance margin "
+                                            f"the {role} must keep (a smaller "
+                                            "--clearance-margin-m would accept it)")
 
 
 def _pair_names(chain: Chain, k: int) -> tuple[str, str]:
@@ -133,68 +227,135 @@ def _pair_names(chain: Chain, k: int) -> tuple[str, str]:
 
 def _solve(fitness: Fitness, **ik_options) -> IKResult:
     res = solve_fitness(fitness, **ik_options)
-    if not res.collision_free:  # a best compromise (target not reached) is still a goal to plan to
-        raise PlanningError(f"the IK of {fitness.case.name} found no collision-free configuration "
-                            f"({res.message}; fitness {res.fitness:.3e})")
+    if not (res.collision_free and res.margin_kept):  # a compromise is still a goal to plan to
+        kept = (f" keeping the {fitness.clearance_margin_m * 1e3:g} mm clearance margin"
+                if fitness.clearance_margin_m > 0 else "")
+        raise PlanningError(f"the IK of {fitness.case.name} found no collision-free configuration"
+                            f"{kept} ({res.message}; fitness {res.fitness:.3e})")
     return res
 
 
-def plan(start: str | os.PathLike, goal: str | os.PathLike, *,
-         chain: Chain | str | os.PathLike | None = None, ik_select: str = "nearest", seed: int = 0,
-         method: str = "fast", iterations: int = 1000, dt_s: float = 0.1,
-         fitness_tol: float = 1e-9, knot_counts: tuple[int, ...] | None = None) -> PlanResult:
-    """Plan the motion from ``start`` to ``goal`` (bundled names or files: states or cases).
+def _refuse_compromise(res: IKResult, role: str) -> None:
+    if not res.reached:
+        raise CompromiseError(f"the {role} {res.case} is met only as a best compromise (fitness "
+                              f"{res.fitness:.3e} > {res.reached_tol:g}; "
+                              + ", ".join(f"{p['from']} -> {p['to']}: {p['position_error_m'] * 1e3:.1f} "
+                                          f"mm, {p['attitude_error_deg']:.1f} deg"
+                                          for p in res.pairs) + ")", res)
+
+
+def _reference(ref, role: str):
+    """(kind, path or None, document or object) of what :func:`plan` was given as start/goal."""
+    if isinstance(ref, PlanResult):
+        if role != "start":
+            raise ValueError("a PlanResult can be the start of a plan (its end configuration), "
+                             "not its goal")
+        return "result", None, ref
+    if isinstance(ref, Case):
+        return "case_object", None, ref
+    if isinstance(ref, (str, os.PathLike)):
+        return resolve_endpoint(ref, role=role)
+    return "array", None, ref
+
+
+def plan(start, goal, *, chain: Chain | str | os.PathLike | None = None,
+         ik_select: str = "nearest", seed: int = 0, method: str = "fast", iterations: int = 1000,
+         dt_s: float = 0.1, fitness_tol: float = 1e-9, knot_counts: tuple[int, ...] | None = None,
+         clearance_margin_m: float = DEFAULT_CLEARANCE_MARGIN_M, strict: bool = False,
+         time_budget_s: float | None = None) -> PlanResult:
+    """Plan the motion from ``start`` to ``goal``.
+
+    ``start``: a bundled name or file — a state (``q_deg``), a case (its IK is solved first) or
+    the ``plan.json`` of an earlier plan (its end configuration) —, a :class:`PlanResult` (its
+    end configuration), a :class:`~smsrs_plan.model.cases.Case`, or the joint angles (rad,
+    joint-vector order). ``goal``: the same but a plan. ``chain``: default the one the files
+    name (they must agree), else smsrs9.
 
     ``ik_select``: ``nearest`` (default) picks among equally accurate IK solutions of a goal case
     the one nearest the start (paper fitness at most ``fitness_tol`` worse); ``best`` keeps the
-    IK's own. ``seed``, ``method``, ``iterations``: of :func:`~smsrs_plan.ik.solve.solve_ik` and the
-    path optimisation. ``dt_s``: trajectory sample period (s). ``knot_counts``: of
-    :func:`~smsrs_plan.pathopt.find_path` (default its own).
+    IK's own. ``seed``, ``method``, ``iterations``, ``time_budget_s``: of
+    :func:`~smsrs_plan.ik.solve.solve_ik`; ``seed`` also of the path optimisation. ``dt_s``:
+    trajectory sample period (s). ``knot_counts``: of :func:`~smsrs_plan.planning.pathopt.find_path`
+    (default its own). ``clearance_margin_m``: the gap (m) the pairs of modules that move relative
+    to each other keep in the IK, the nearest solution, the path and the certified motion
+    (default :data:`DEFAULT_CLEARANCE_MARGIN_M`); a start or goal state closer than it is refused
+    (InputError). ``strict``: raise :class:`CompromiseError` (before any motion is planned) when
+    a case is met only as a best compromise, instead of planning to the compromise.
     """
     if ik_select not in IK_SELECT:
         raise ValueError(f"ik_select must be one of {IK_SELECT}, not {ik_select!r}")
+    if not (math.isfinite(clearance_margin_m) and clearance_margin_m >= 0):
+        raise ValueError(f"clearance_margin_m must be a finite number >= 0, not {clearance_margin_m}")
+    margin = float(clearance_margin_m)
     t0 = time.perf_counter()
-    s_kind, s_path, s_doc = resolve_endpoint(start, role="start")
-    g_kind, g_path, g_doc = resolve_endpoint(goal, role="goal")
-    chain = _chain_for(chain, [(s_path, s_doc), (g_path, g_doc)])
-    ik_options = {"method": method, "seed": seed, "iterations": iterations}
+    s_kind, s_path, s_doc = _reference(start, "start")
+    g_kind, g_path, g_doc = _reference(goal, "goal")
+    known = [(p, d) for k, p, d in ((s_kind, s_path, s_doc), (g_kind, g_path, g_doc))
+             if k not in ("array", "result")]
+    if s_kind == "result":
+        known.append(("start (PlanResult)", s_doc.chain))
+    chain = _chain_for(chain, known)
+    ik_options = {"method": method, "seed": seed, "iterations": iterations,
+                  "time_budget_s": time_budget_s}
+
+    def build(case: Case) -> Fitness:
+        return build_fitness(case, chain, compiled=default_compiled(method),
+                             clearance_margin_m=margin)
 
     start_ik = None
     if s_kind == "state":
-        q_start, start_ep = _state_endpoint(start, s_path, s_doc, chain, "start")
+        q_start, start_ep = _state_endpoint(start, s_path, s_doc, chain, "start", margin)
+    elif s_kind == "plan":
+        q_start, start_ep = _plan_endpoint(s_path, s_doc, chain, margin)
+    elif s_kind == "result":
+        q_start = np.array(s_doc.q_goal_rad, dtype=float)
+        _check_state(chain, q_start, "start (PlanResult)", "start", margin, field=None)
+        start_ep = Endpoint(name=s_doc.goal.name, kind="plan", source="(PlanResult)", q_rad=q_start)
+    elif s_kind == "array":
+        q_start, start_ep = _array_endpoint(start, chain, "start", margin)
     else:
-        s_case = case_from_document(s_path, s_doc, chain)
-        start_ik = _solve(build_fitness(s_case, chain, compiled=default_compiled(method)),
-                          **ik_options)
+        s_case = s_doc if s_kind == "case_object" else case_from_document(s_path, s_doc, chain)
+        start_ik = _solve(build(s_case), **ik_options)
+        if strict:
+            _refuse_compromise(start_ik, "start")
         q_start = start_ik.q_rad
-        start_ep = Endpoint(name=_stem(str(start)), kind="case", source=str(s_path), case=s_case)
+        start_ep = Endpoint(name=s_case.name if s_path is None else _stem(str(start)), kind="case",
+                            source=s_case.source if s_path is None else str(s_path), case=s_case)
 
     ik = ik_best = near = None
     if g_kind == "state":
-        q_goal, goal_ep = _state_endpoint(goal, g_path, g_doc, chain, "goal")
+        q_goal, goal_ep = _state_endpoint(goal, g_path, g_doc, chain, "goal", margin)
+    elif g_kind == "array":
+        q_goal, goal_ep = _array_endpoint(goal, chain, "goal", margin)
     else:
-        g_case = case_from_document(g_path, g_doc, chain)
-        goal_ep = Endpoint(name=_stem(str(goal)), kind="case", source=str(g_path), case=g_case)
-        fitness = build_fitness(g_case, chain, compiled=default_compiled(method))
+        g_case = g_doc if g_kind == "case_object" else case_from_document(g_path, g_doc, chain)
+        goal_ep = Endpoint(name=g_case.name if g_path is None else _stem(str(goal)), kind="case",
+                           source=g_case.source if g_path is None else str(g_path), case=g_case)
+        fitness = build(g_case)
         ik = ik_best = _solve(fitness, **ik_options)
         if ik_select == "nearest":
-            near = nearest_solution(fitness, ik_best.q_rad, q_start, fitness_tol=fitness_tol)
+            with progress(f"nearest solution of {g_case.name} to the start"):
+                near = nearest_solution(fitness, ik_best.q_rad, q_start, fitness_tol=fitness_tol)
             timing = dict(ik_best.timing_s, nearest=near.time_s,
                           total=ik_best.timing_s["total"] + near.time_s)
             ik = result_at(fitness, near.x, base=ik_best, timing_s=timing,
                            ipopt_iterations=ik_best.ipopt_iterations
                            + sum(r["iterations"] for r in near.runs))
         q_goal = ik.q_rad
+        if strict:
+            _refuse_compromise(ik, "goal")
     t_ik = time.perf_counter() - t0
 
     t1 = time.perf_counter()
-    direct_check = check_segment(chain, q_start, q_goal)
+    direct_check = check_segment(chain, q_start, q_goal, clearance_margin_m=margin)
     path = None
     if direct_check.certified:
         waypoints = np.vstack([q_start, q_goal])
         check: MotionCheck = direct_check
     else:
-        path = find_path(chain, q_start, q_goal, seed=seed, knot_counts=knot_counts)
+        with progress("path optimisation (the straight motion is not certified)"):
+            path = find_path(chain, q_start, q_goal, seed=seed, knot_counts=knot_counts,
+                             clearance_margin_m=margin)
         if not path.success:
             raise PlanningError(f"the straight motion is not collision-free ({direct_check.message}) "
                                 f"and {path.message}")
@@ -215,7 +376,7 @@ def plan(start: str | os.PathLike, goal: str | os.PathLike, *,
         waypoints_rad=waypoints, trajectory=traj, check=check, sample_clearance_m=sample_clearance,
         sample_clearance_varying_m=sample_clearance_varying,
         joint_motion_rad=q_goal - q_start, chain=chain, seed=seed, method=method,
-        iterations=iterations, fitness_tol=fitness_tol,
+        iterations=iterations, fitness_tol=fitness_tol, clearance_margin_m=margin, strict=strict,
         timing_s={"ik": t_ik, "path": t_path, "trajectory": t_traj,
                   "total": time.perf_counter() - t0})
 
@@ -229,8 +390,10 @@ def describe_plan(res: PlanResult) -> str:
         lines.append(f"goal IK ({res.ik.case}, {res.ik.error_kind}): fitness {res.ik.fitness:.6e}, "
                      f"selection {res.ik_select}")
         if not res.ik.reached:
-            lines.append(f"  target not reached exactly (fitness > {res.ik.reached_tol:g}): the goal is "
-                         "the best compromise")
+            lines.append(f"  TARGET NOT REACHED (fitness > {res.ik.reached_tol:g}): the goal is the best "
+                         "compromise (--strict refuses to plan to it)")
+        lines.append(f"  min clearance at the goal {res.ik.min_clearance_m * 1e3:.3f} mm "
+                     f"({res.ik.closest_pair[0]}-{res.ik.closest_pair[1]})")
         lines.append(f"  {'pair':<14}{'position error mm':>20}{'attitude error deg':>20}")
         for p in res.ik.pairs:
             lines.append(f"  {p['from'] + ' -> ' + p['to']:<14}{p['position_error_m'] * 1e3:>20.6g}"
@@ -258,8 +421,9 @@ def describe_plan(res: PlanResult) -> str:
     how = "straight segment" if res.direct else f"{segs} straight segments (path optimisation)"
     lines.append(f"trajectory: {tr.duration_s:.2f} s, {how}, {tr.t_s.size} samples every {tr.dt_s:g} s")
     c = res.check
-    lines.append(f"clearance over the motion: min {c.min_clearance_m * 1e3:.3f} mm "
-                 f"({c.worst_pair[0]}-{c.worst_pair[1]}), certified >= "
-                 f"{c.clearance_lower_bound_m * 1e3:.3f} mm: "
+    lines.append(f"clearance over the motion (modules that move relative to each other): min "
+                 f"{c.min_clearance_m * 1e3:.3f} mm ({c.worst_pair[0]}-{c.worst_pair[1]}), "
+                 f"certified >= {c.clearance_lower_bound_m * 1e3:.3f} mm, margin "
+                 f"{res.clearance_margin_m * 1e3:g} mm: "
                  f"{'collision-free' if c.certified else 'NOT certified'}")
     return "\n".join(lines)

@@ -5,19 +5,40 @@ returns a :class:`SearchResult` in the vocabulary of ``scipy.optimize`` (``x``, 
 ``nit``, ``success``, ``message``) plus its convergence ``history``. Every method evaluates
 through a :class:`Recorder`, which keeps the best point, the history and the evaluation budget.
 Randomness comes only from ``seed``: the same seed gives the same result, bit for bit.
+
+A wall-time budget reaches every method the same way: inside ``with time_limit(seconds):`` each
+Recorder made there reports ``done`` once the time is up, and every method stops at the end of
+the iteration it is in (:func:`stop_message` then says so). A time-limited run is not
+reproducible bit for bit: where it stops depends on the machine.
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import math
+import time
 from typing import Callable
 
 import numpy as np
 from scipy.optimize import OptimizeResult
 
-__all__ = ["BatchFun", "SearchResult", "Recorder", "stop_message", "relative_change", "uniform"]
+__all__ = ["BatchFun", "SearchResult", "Recorder", "stop_message", "relative_change", "uniform",
+           "time_limit"]
 
 BatchFun = Callable[[np.ndarray], np.ndarray]
+_DEADLINE: contextvars.ContextVar[float | None] = contextvars.ContextVar("deadline", default=None)
+
+
+@contextlib.contextmanager
+def time_limit(seconds: float | None):
+    """Recorders made inside stop their search once ``seconds`` of wall time have passed
+    (``time.perf_counter``); ``None``: no limit."""
+    token = _DEADLINE.set(None if seconds is None else time.perf_counter() + seconds)
+    try:
+        yield
+    finally:
+        _DEADLINE.reset(token)
 
 
 class SearchResult(OptimizeResult):
@@ -52,6 +73,11 @@ class Recorder:
         self.nfev_it: list[int] = []
         self.algo_it: list[str] = []
         self.nfev = 0
+        self.deadline = _DEADLINE.get()
+
+    @property
+    def out_of_time(self) -> bool:
+        return self.deadline is not None and time.perf_counter() > self.deadline
 
     def evaluate(self, X: np.ndarray) -> np.ndarray:
         if self.max_evaluations is not None and self.nfev + len(X) > self.max_evaluations:
@@ -81,7 +107,8 @@ class Recorder:
     @property
     def done(self) -> bool:
         return self.best_f <= self.ftol or (self.max_evaluations is not None
-                                            and self.nfev >= self.max_evaluations)
+                                            and self.nfev >= self.max_evaluations) \
+            or (self.best_x is not None and self.out_of_time)
 
     def result(self, message: str, population: tuple[np.ndarray, np.ndarray]) -> SearchResult:
         return SearchResult(
@@ -107,6 +134,8 @@ def stop_message(rec: Recorder) -> str:
         return "fitness tolerance reached"
     if rec.max_evaluations is not None and rec.nfev >= rec.max_evaluations:
         return "evaluation budget used"
+    if rec.out_of_time:
+        return "time budget reached"
     return "iteration budget used"
 
 
