@@ -55,17 +55,20 @@ def _ik(args: argparse.Namespace) -> int:
         print(json.dumps(res.to_json_dict(), indent=2))
     else:
         print(describe(res))
+    _say_ignored(args)
     return EXIT_OK if res.success else EXIT_COMPROMISE
 
 
 def _iterations(args: argparse.Namespace) -> int:
-    """--iterations, saying when the method has no iterations to take."""
-    if args.iterations is None:
-        return DEFAULT_ITERATIONS
-    if args.method == "fast":
-        log.warning("warning: --iterations is ignored by --method fast (it has no global search; "
-                    "--time-budget limits it)")
-    return args.iterations
+    """--iterations (its default when not given)."""
+    return DEFAULT_ITERATIONS if args.iterations is None else args.iterations
+
+
+def _say_ignored(args: argparse.Namespace) -> None:
+    """After a run: the options the method took no notice of."""
+    if args.iterations is not None and args.method == "fast":
+        log.warning("warning: --iterations was ignored: --method fast has no global search "
+                    "(--time-budget limits it)")
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -138,6 +141,7 @@ def _plan(args: argparse.Namespace) -> int:
     else:
         print(describe_plan(res))
         print(where)
+    _say_ignored(args)
     return EXIT_OK
 
 

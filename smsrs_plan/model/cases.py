@@ -135,8 +135,8 @@ def case_from_document(path: Path, doc: dict, chain: Chain | None = None) -> Cas
                 tuple(targets), str(doc.get("description", "")), tuple(notes))
     case = _with_pairs(case, chain)  # checks the task is well posed on this chain
     if notes:  # one warning per file, however many of its rotations were projected
-        warnings.warn(f"{path}: target rotations projected onto SO(3); ‖RᵀR − I‖ was "
-                      + ", ".join(notes), stacklevel=3)
+        warnings.warn(f"{path}: target rotations projected onto SO(3), they were off by "
+                      "‖RᵀR − I‖ = " + ", ".join(notes), stacklevel=3)
     return case
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from smsrs_plan import load_state
-from smsrs_plan.model.kinematics import lipschitz_matrix, module_pairs, pair_clearances_m
+from smsrs_plan.model.kinematics import kinematics, lipschitz_matrix, module_pairs, pair_clearances_m
 from smsrs_plan.planning.motion_check import check_path, check_segment
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -67,7 +67,8 @@ def test_certified_means_free_on_dense_samples(chain):
         if min(pair_clearances_m(chain, q0).min(), pair_clearances_m(chain, q1).min()) <= 0:
             continue
         res = check_segment(chain, q0, q1)
-        dense = pair_clearances_m(chain, q0 + s * (q1 - q0)).min()
+        # the check reports the pairs the joints move relative to each other (neighbours keep 107 mm)
+        dense = pair_clearances_m(chain, q0 + s * (q1 - q0))[:, kinematics(chain).moving].min()
         if res.certified:
             certified += 1
             assert dense > 0
@@ -79,4 +80,6 @@ def test_certified_means_free_on_dense_samples(chain):
 
 def test_path_of_one_configuration(chain):
     res = check_path(chain, np.zeros((1, chain.n_joints)))
-    assert res.certified and res.min_clearance_m == pytest.approx(0.8 - 2 * chain.modules[0].radius_m)
+    # straight chain: the closest pair that can move relative to each other is two modules apart
+    # (1.6 m between centres), not a pair of neighbours (their fixed 107.18 mm gap)
+    assert res.certified and res.min_clearance_m == pytest.approx(1.6 - 2 * chain.modules[0].radius_m)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from smsrs_plan.model.files import InputError
-from smsrs_plan.model.kinematics import pair_clearances_m
+from smsrs_plan.model.kinematics import kinematics, pair_clearances_m
 from smsrs_plan.planning.motion_check import check_path
 from smsrs_plan.planning.pipeline import PlanningError, plan
 
@@ -47,8 +47,10 @@ def test_motion_is_certified_collision_free(planned, chain):
     # an independent dense look along the piecewise straight path agrees
     W = planned.waypoints_rad
     s = np.linspace(0, 1, 2001)[:, None]
+    moving = kinematics(chain).moving  # the pairs the check reports (neighbours keep 107 mm)
     for a, b in zip(W[:-1], W[1:]):
-        assert pair_clearances_m(chain, a + s * (b - a)).min() >= c.clearance_lower_bound_m - 1e-12
+        dense = pair_clearances_m(chain, a + s * (b - a))[:, moving]
+        assert dense.min() >= c.clearance_lower_bound_m - 1e-12
 
 
 def test_direct_segment_lasts_the_time_optimal_duration(single_joint_duration, planned, chain):
