@@ -45,3 +45,90 @@ def test_quiet_drops_the_warnings(run_cli):
     quiet = run_cli("ik", "case1", "--quiet")
     assert "warning:" in loud.stderr and quiet.stderr == ""
     assert loud.returncode == quiet.returncode == 0
+
+
+def test_state_file_passed_as_a_case_says_so(run_cli):
+    proc = run_cli("ik", "current")
+    assert proc.returncode == cli.EXIT_INPUT
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and "is a state file" in err[0] and "not a case" in err[0]
+    assert "not a known field" not in err[0]
+
+
+def test_chain_file_passed_as_a_case_says_so(run_cli):
+    proc = run_cli("ik", "smsrs9")
+    assert proc.returncode == cli.EXIT_INPUT and "is a chain file" in proc.stderr
+
+
+def test_unknown_name_lists_the_bundled_files_of_that_kind(run_cli):
+    err = run_cli("ik", "case9").stderr
+    assert "bundled cases: case1, case2, case3, contact)" in err
+    assert "current" not in err and "smsrs9" not in err
+    err = run_cli("plan", "--from", "nowhere", "--to", "case1").stderr
+    assert "states: current" in err and "cases: case1" in err and "smsrs9" not in err
+
+
+def test_wrong_q_deg_count_says_how_many(run_cli, tmp_path):
+    state = tmp_path / "short.toml"
+    state.write_text("q_deg = [0.0, 1.0, 2.0]\n")
+    err = run_cli("plan", "--from", state, "--to", "case1").stderr
+    assert "q_deg: must be a 24 array of numbers, not a list of 3 values" in err
+
+
+def test_projection_warning_once_per_file_and_silenced(run_cli, tmp_path):
+    proc = run_cli("bench", "--cases", "case1", "--algorithms", "de", "--runs", "2",
+                   "--iterations", "2", "--jobs", "2", "--out", tmp_path / "b", "--no-plots")
+    assert proc.returncode == 0
+    lines = [l for l in proc.stderr.splitlines() if "projected onto SO(3)" in l]
+    assert len(lines) == 1 and "case1.toml" in lines[0] and "a4" in lines[0] and "b4" in lines[0]
+    quiet = run_cli("bench", "--cases", "case1", "--algorithms", "de", "--runs", "2",
+                    "--iterations", "2", "--jobs", "2", "--out", tmp_path / "c", "--no-plots", "-q")
+    assert quiet.returncode == 0 and quiet.stderr == ""
+
+
+def test_iterations_with_fast_is_said_to_be_ignored(run_cli):
+    proc = run_cli("ik", "case3", "--iterations", "50")
+    assert proc.returncode == 0
+    assert "--iterations was ignored" in proc.stderr
+    assert "ignored" not in run_cli("ik", "case3", "--iterations", "50", "--method", "de+ipopt").stderr
+
+
+def test_ik_says_unscored_errors_do_not_count(run_cli):
+    out = run_cli("ik", "case3", "-q").stdout
+    assert "position errors are not scored in an attitude task" in out
+
+
+def test_help_explains_method_names(run_cli):
+    out = " ".join(run_cli("ik", "--help").stdout.split())
+    assert "pso (LIW-PSO)" in out and "cma (CMA-ES)" in out and "shcp+ipopt" in out
+    assert "--clearance-margin-m" in run_cli("plan", "--help").stdout
+
+
+def test_progress_line_for_a_slow_step(caplog):
+    import logging
+    import time
+
+    from smsrs_plan.progress import progress
+
+    with caplog.at_level(logging.INFO, logger="smsrs_plan"):
+        with progress("a quick step", after_s=5.0):
+            pass
+        with progress("a slow step", after_s=0.05):
+            time.sleep(0.3)
+    said = [r.getMessage() for r in caplog.records]
+    assert said[0] == "a slow step ..." and said[1].startswith("a slow step: done in")
+    assert len(said) == 2
+
+
+def test_quiet_silences_progress(monkeypatch, capsys):
+    import functools
+
+    from smsrs_plan.ik import solve
+    from smsrs_plan.progress import progress
+
+    monkeypatch.setattr(solve, "progress", functools.partial(progress, after_s=0.0))
+    assert cli.main(["ik", "case3", "--method", "de", "--iterations", "3"]) == cli.EXIT_COMPROMISE
+    err = capsys.readouterr().err
+    assert "IK of case3 (DE) ..." in err and "IK of case3 (DE): done in" in err
+    assert cli.main(["ik", "case3", "--method", "de", "--iterations", "3", "-q"]) == cli.EXIT_COMPROMISE
+    assert capsys.readouterr().err == ""

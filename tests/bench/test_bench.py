@@ -129,3 +129,19 @@ def test_equal_evaluations_bind_for_shcp_and_abc(tmp_path):
     rows = {r["algorithm"]: r for r in _csv_rows(out / "runs.csv")}
     assert int(rows["shcp"]["evaluations"]) == int(rows["abc"]["evaluations"]) == 2000
     assert int(rows["ipopt"]["evaluations"]) == 0
+
+
+def test_bench_with_a_case_file_of_its_own(tmp_path, capsys):
+    """bench --cases my/case7.toml: the figures read the case from its file, not by its name."""
+    from pathlib import Path
+
+    own = tmp_path / "my" / "case7.toml"
+    own.parent.mkdir()
+    bundled = Path(__file__).resolve().parents[2] / "cases" / "case3.toml"
+    own.write_text(bundled.read_text().replace('name = "case3"', 'name = "case7"'))
+    out = tmp_path / "bench"
+    code = main(["bench", "--cases", str(own), "--algorithms", "de", "--runs", "1",
+                 "--iterations", "2", "--jobs", "1", "--out", str(out), "-q"])
+    assert code == 0, capsys.readouterr().err
+    assert {r["case"] for r in _csv_rows(out / "runs.csv")} == {"case7"}
+    assert (out / "configurations_case7.png").stat().st_size > 10_000
