@@ -128,11 +128,14 @@ def _plan(args: argparse.Namespace) -> int:
                                         "(pass --out)")
     from .planning.figures import configuration_figure, png_bytes, trajectory_figure  # matplotlib only here
 
+    from .progress import progress
+
     doc = plan_document(res)
-    files = {"trajectory.csv": trajectory_csv(res),
-             "configuration.png": png_bytes(configuration_figure(res)),
-             "trajectory.png": png_bytes(trajectory_figure(res)),
-             "plan.json": json.dumps(doc, indent=2) + "\n"}
+    with progress("drawing the figures"):
+        files = {"trajectory.csv": trajectory_csv(res),
+                 "configuration.png": png_bytes(configuration_figure(res)),
+                 "trajectory.png": png_bytes(trajectory_figure(res)),
+                 "plan.json": json.dumps(doc, indent=2) + "\n"}
     write_plan_files(out, files)
     where = f"files in {out}/: {', '.join(PLAN_FILES)}"
     if args.json:

@@ -46,8 +46,10 @@ __all__ = ["CSV_FIELDS", "parse_algorithms", "run_bench", "write_outputs", "read
            "load_histories", "progress_to_stderr"]
 
 CSV_FIELDS = ("case", "algorithm", "label", "seed", "budget", "iterations", "best_fitness",
-              "pose_error", "collision_penalty", "collided", "min_clearance_m", "evaluations",
+              "f_pose", "f_ca", "collided", "min_clearance_m", "evaluations",
               "ipopt_iterations", "wall_time_s", "global_time_s", "polish_time_s", "q_deg")
+# the columns f_pose (Eq. 16) and f_ca (Eq. 18) were once named so; read_runs still reads them
+LEGACY_FIELDS = {"pose_error": "f_pose", "collision_penalty": "f_ca"}
 
 def parse_algorithms(text: str) -> tuple[str, ...]:
     """``"shcp,de,cma+ipopt"`` or a group (``paper``, ``gradient``, ``all``) → method names."""
@@ -88,8 +90,8 @@ def _run_one(task: tuple) -> tuple[dict, dict | None]:
     t = res.timing_s
     row = {"case": res.case, "algorithm": method, "label": label(method), "seed": seed,
            "budget": "evaluations" if evaluations else "iterations", "iterations": n_it,
-           "best_fitness": repr(float(res.fitness)), "pose_error": repr(float(res.f_pose)),
-           "collision_penalty": repr(float(res.f_ca)), "collided": int(not res.collision_free),
+           "best_fitness": repr(float(res.fitness)), "f_pose": repr(float(res.f_pose)),
+           "f_ca": repr(float(res.f_ca)), "collided": int(not res.collision_free),
            "min_clearance_m": repr(res.min_clearance_m), "evaluations": int(res.evaluations),
            "ipopt_iterations": int(res.ipopt_iterations), "wall_time_s": f"{t['total']:.4f}",
            "global_time_s": f"{t['global']:.4f}", "polish_time_s": f"{t['polish']:.4f}",
@@ -186,6 +188,8 @@ def read_runs(path: str | os.PathLike) -> list[dict]:
     except FileNotFoundError:
         raise InputError(path, None, "no such file") from None
     reader = csv.DictReader(io.StringIO(text))
+    if reader.fieldnames:  # files written before the paper's names were used everywhere
+        reader.fieldnames = [LEGACY_FIELDS.get(name, name) for name in reader.fieldnames]
     missing = set(CSV_FIELDS) - set(reader.fieldnames or ())
     if missing:
         raise InputError(path, None, f"not a bench CSV: columns {', '.join(sorted(missing))} missing")
@@ -193,7 +197,7 @@ def read_runs(path: str | os.PathLike) -> list[dict]:
     for n, raw in enumerate(reader, 2):
         row = dict(raw)
         try:
-            for key in ("best_fitness", "pose_error", "collision_penalty", "min_clearance_m",
+            for key in ("best_fitness", "f_pose", "f_ca", "min_clearance_m",
                         "wall_time_s", "global_time_s", "polish_time_s"):
                 row[key] = float(raw[key])
             for key in ("seed", "iterations", "collided", "evaluations", "ipopt_iterations"):

@@ -54,7 +54,9 @@ class IKResult(OptimizeResult):
     """The answer of :func:`solve_ik` (attribute access, like ``scipy.optimize.OptimizeResult``).
 
     - ``q_rad``: joint angles, radians, joint-vector order (docs/design.md); ``joint_names``
-    - ``fitness`` (Eq. 19), ``f_pose`` (Eq. 16), ``f_ca`` (Eq. 18)
+    - ``fitness`` (Eq. 19), ``f_pose`` (Eq. 16: the errors the task's kind scores, positions
+      and/or attitudes), ``f_ca`` (Eq. 18, the collision penalty); the same names in the JSON
+      of :meth:`to_json_dict` and in the bench's ``runs.csv``
     - ``pairs``: per task pair ``from``, ``to``, ``position_error_m`` (in the ``from`` module's
       frame), ``attitude_error_deg``
     - ``collision_free`` (no two bounding spheres overlap); ``min_clearance_m`` and
@@ -82,7 +84,7 @@ class IKResult(OptimizeResult):
             "error_kind": self.error_kind,
             "joint_names": list(self.joint_names),
             "q_deg": [float(v) for v in np.degrees(self.q_rad)],
-            "fitness": self.fitness, "pose_error": self.f_pose, "collision_penalty": self.f_ca,
+            "fitness": self.fitness, "f_pose": self.f_pose, "f_ca": self.f_ca,
             "collision_free": self.collision_free, "min_clearance_m": self.min_clearance_m,
             "closest_pair": list(self.closest_pair),
             "clearance_margin_m": self.clearance_margin_m, "margin_kept": self.margin_kept,
@@ -354,7 +356,8 @@ def describe(res: IKResult) -> str:
     t = res.timing_s
     margin = (f", margin {res.clearance_margin_m * 1e3:g} mm "
               f"{'kept' if res.margin_kept else 'NOT kept'}" if res.clearance_margin_m > 0 else "")
-    lines += [f"fitness {res.fitness:.6e}  (f_pose {res.f_pose:.6e}, f_ca {res.f_ca:g})",
+    lines += [f"fitness {res.fitness:.6e}  (f_pose {res.f_pose:.6e}: the {res.error_kind} errors "
+              f"of Eq. 16; f_ca {res.f_ca:g}: the collision penalty of Eq. 18)",
               f"collision-free: {'yes' if res.collision_free else 'NO'}, min clearance "
               f"{res.min_clearance_m * 1e3:.3f} mm ({res.closest_pair[0]}-{res.closest_pair[1]}, "
               f"of the modules that move relative to each other){margin}",

@@ -82,7 +82,7 @@ def _write_csv(path, values):
         for algorithm, label, seed, f, collided in values:
             w.writerow({"case": "case1", "algorithm": algorithm, "label": label, "seed": seed,
                         "budget": "iterations", "iterations": 1000, "best_fitness": f,
-                        "pose_error": f, "collision_penalty": 0.0, "collided": collided,
+                        "f_pose": f, "f_ca": 0.0, "collided": collided,
                         "min_clearance_m": 0.1, "evaluations": 40000, "ipopt_iterations": 0,
                         "wall_time_s": 1.5, "global_time_s": 1.5, "polish_time_s": 0.0,
                         "q_deg": " ".join(["0"] * 24)})
@@ -145,3 +145,13 @@ def test_bench_with_a_case_file_of_its_own(tmp_path, capsys):
     assert code == 0, capsys.readouterr().err
     assert {r["case"] for r in _csv_rows(out / "runs.csv")} == {"case7"}
     assert (out / "configurations_case7.png").stat().st_size > 10_000
+
+
+def test_runs_written_with_the_old_column_names_are_read():
+    """docs/results/*.csv name f_pose and f_ca pose_error and collision_penalty."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "docs" / "results" / "paper_runs.csv"
+    assert "pose_error" in path.read_text().splitlines()[0]
+    rows = read_runs(path)
+    assert rows and isinstance(rows[0]["f_pose"], float) and "pose_error" not in rows[0]

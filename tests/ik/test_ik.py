@@ -52,7 +52,7 @@ def test_cli_json_schema(run_cli):
     proc = run_cli("ik", "case1", "--iterations", "100", "--seed", "3", "--json")
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
-    for key in ("case", "method", "seed", "q_deg", "fitness", "pose_error", "collision_free",
+    for key in ("case", "method", "seed", "q_deg", "fitness", "f_pose", "f_ca", "collision_free",
                 "min_clearance_m", "pairs", "evaluations", "timing_s"):
         assert key in data
     assert data["case"] == "case1" and data["seed"] == 3 and data["method"] == "fast"
