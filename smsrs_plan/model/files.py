@@ -183,6 +183,8 @@ class Fields:
 
 def _describe_value(value: Any) -> str:
     """What a value that should have been an array is, for an error message."""
+    import numpy as np  # as in Fields.array: --help needs no numpy
+
     if isinstance(value, (list, tuple)):
         try:
             arr = np.array(value, dtype=object)
