@@ -310,7 +310,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--cases", default="case1,case2,case3",
                        help="comma-separated cases (default case1,case2,case3)")
     bench.add_argument("--algorithms", default="all",
-                       help="comma-separated methods or groups: paper (SHCP and the 15 compared "
+                       help="comma-separated methods (the names of ik --help: pso is LIW-PSO, "
+                            "cma is CMA-ES, ...) or groups: paper (SHCP and the 15 compared "
                             "algorithms), gradient (ipopt and every <algorithm>+ipopt), all "
                             "(default)")
     bench.add_argument("--runs", type=_positive_int, default=10,
