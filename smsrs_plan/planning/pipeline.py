@@ -392,8 +392,6 @@ def describe_plan(res: PlanResult) -> str:
         if not res.ik.reached:
             lines.append(f"  TARGET NOT REACHED (fitness > {res.ik.reached_tol:g}): the goal is the best "
                          "compromise (--strict refuses to plan to it)")
-        lines.append(f"  min clearance at the goal {res.ik.min_clearance_m * 1e3:.3f} mm "
-                     f"({res.ik.closest_pair[0]}-{res.ik.closest_pair[1]})")
         lines.append(f"  {'pair':<14}{'position error mm':>20}{'attitude error deg':>20}")
         for p in res.ik.pairs:
             lines.append(f"  {p['from'] + ' -> ' + p['to']:<14}{p['position_error_m'] * 1e3:>20.6g}"
@@ -407,6 +405,9 @@ def describe_plan(res: PlanResult) -> str:
             lines.append(f"  nearest solution: |q - q_start| {math.degrees(n.distance_rad):.2f} deg "
                          f"(IK's own: {math.degrees(n.best_distance_rad):.2f} deg), fitness "
                          f"{n.fun:.3e} (IK's own: {n.best_fun:.3e})")
+        lines.append(f"  min clearance at the goal {res.ik.min_clearance_m * 1e3:.3f} mm "
+                     f"({res.ik.closest_pair[0]}-{res.ik.closest_pair[1]}, modules that move "
+                     "relative to each other)")
     dq = np.degrees(np.abs(res.joint_motion_rad))
     k = int(np.argmax(dq))
     lines.append(f"joint motion: total {dq.sum():.2f} deg, largest {dq[k]:.2f} deg "
