@@ -19,13 +19,15 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 import warnings
+from pathlib import Path
 
-import numpy as np
-
-from machine import describe_machine
 from smsrs_plan import plan, solve_ik
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from machine import describe_machine  # noqa: E402
 
 
 def margins(cases, seeds, margins_m) -> None:
