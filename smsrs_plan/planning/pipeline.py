@@ -237,11 +237,13 @@ def _solve(fitness: Fitness, **ik_options) -> IKResult:
 
 def _refuse_compromise(res: IKResult, role: str) -> None:
     if not res.reached:
+        residual = {(p["from"], p["to"]) for p in res.residual_pairs}
+        pairs = [p for p in res.pairs if (p["from"], p["to"]) in residual] or res.pairs
         raise CompromiseError(f"the {role} {res.case} is met only as a best compromise (fitness "
-                              f"{res.fitness:.3e} > {res.reached_tol:g}; "
+                              f"{res.fitness:.3e} > {res.reached_tol:g}; residual in "
                               + ", ".join(f"{p['from']} -> {p['to']}: {p['position_error_m'] * 1e3:.1f} "
                                           f"mm, {p['attitude_error_deg']:.1f} deg"
-                                          for p in res.pairs) + ")", res)
+                                          for p in pairs) + ")", res)
 
 
 def _reference(ref, role: str):
