@@ -29,7 +29,7 @@ import os
 import time
 
 import numpy as np
-from scipy.optimize import OptimizeResult
+from ..model.result import Result
 
 from ..model.cases import Case, load_case
 from ..model.chain import Chain, load_chain
@@ -50,7 +50,7 @@ RESIDUAL_SHARE = 0.01      # pairs carrying at least this share of f_pose are na
 log = logging.getLogger("smsrs_plan.ik")
 
 
-class IKResult(OptimizeResult):
+class IKResult(Result):
     """The answer of :func:`solve_ik` (attribute access, like ``scipy.optimize.OptimizeResult``).
 
     - ``q_rad``: joint angles, radians, joint-vector order (docs/design.md); ``joint_names``

@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import OptimizeResult
+from ..model.result import Result
 
 from ..ik.nearest import nearest_solution
 from ..ik.solve import IKResult, default_compiled, result_at, solve_fitness
@@ -61,14 +61,14 @@ class CompromiseError(PlanningError):
         self.ik = ik
 
 
-class Endpoint(OptimizeResult):
+class Endpoint(Result):
     """A start or goal as given: ``name`` (what the user typed, the file stem, or for a plan the
     name of its goal), ``kind`` (``state``, ``case`` or ``plan``: the end configuration of an
     earlier plan), ``source`` (the file, ``(joint array)`` or ``(PlanResult)``), ``case`` (for
     a case) or ``q_rad`` (the others)."""
 
 
-class PlanResult(OptimizeResult):
+class PlanResult(Result):
     """The answer of :func:`plan` (attribute access).
 
     - ``start``, ``goal``: :class:`Endpoint`; ``q_start_rad``, ``q_goal_rad`` (rad)

@@ -21,7 +21,7 @@ import time
 from typing import Callable
 
 import numpy as np
-from scipy.optimize import OptimizeResult
+from ..model.result import Result
 
 __all__ = ["BatchFun", "SearchResult", "Recorder", "stop_message", "relative_change", "uniform",
            "time_limit"]
@@ -41,7 +41,7 @@ def time_limit(seconds: float | None):
         _DEADLINE.reset(token)
 
 
-class SearchResult(OptimizeResult):
+class SearchResult(Result):
     """``x`` (best point), ``fun`` (its value), ``nfev``, ``nit``, ``history`` (dict of arrays):
 
     - ``best_f``: best fitness so far after each iteration, shape (nit,)

@@ -61,4 +61,10 @@ def test_min_clearance_is_of_pairs_that_move(cases, chain, solved):
     from smsrs_plan.model.kinematics import kinematics, pair_clearances_m
     c = pair_clearances_m(chain, solved.q_rad)
     assert solved.min_clearance_m == pytest.approx(c[kinematics(chain).moving].min())
-    assert solved.min_clearance_m > c.min()  # neighbours (107.18 mm) are not what it reports
+    # at the straight chain the neighbours' fixed 107.18 mm gap is the smallest of all pairs;
+    # the IK reports the closest pair that moves, two modules apart (1.6 m between centres)
+    from smsrs_plan.ik.solve import result_at
+    from smsrs_plan.model.fitness import build_fitness
+    straight = result_at(build_fitness(cases["case1"], chain), np.zeros(24))
+    assert pair_clearances_m(chain, np.zeros(24)).min() == pytest.approx(0.8 - 2 * 0.2 * 3 ** 0.5)
+    assert straight.min_clearance_m == pytest.approx(1.6 - 2 * 0.2 * 3 ** 0.5)
