@@ -98,7 +98,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from .planning.outputs import PLAN_FILES, plan_document, trajectory_csv, write_plan_files
+    from .planning.outputs import plan_document, trajectory_csv, write_plan_files
     from .planning.pipeline import CompromiseError, PlanningError, describe_plan, plan
 
     out = Path(args.out) if args.out else None
@@ -131,14 +131,21 @@ def _plan(args: argparse.Namespace) -> int:
 
     from .progress import progress
 
-    doc = plan_document(res)
     with progress("drawing the figures"):
         files = {"trajectory.csv": trajectory_csv(res),
                  "configuration.png": png_bytes(configuration_figure(res)),
-                 "trajectory.png": png_bytes(trajectory_figure(res)),
-                 "plan.json": json.dumps(doc, indent=2) + "\n"}
+                 "trajectory.png": png_bytes(trajectory_figure(res))}
+    if args.animation:
+        from .planning.animation import animation_file, frame_samples
+
+        log.info("drawing the animation (%d frames) ...", frame_samples(res.trajectory.t_s)[0].size)
+        name, film = animation_file(res)
+        files[name] = film
+    doc = plan_document(res)
+    doc["files"] = [*files, "plan.json"]
+    files["plan.json"] = json.dumps(doc, indent=2) + "\n"
     write_plan_files(out, files)
-    where = f"files in {out}/: {', '.join(PLAN_FILES)}"
+    where = f"files in {out}/: {', '.join(doc['files'])}"
     if args.json:
         print(json.dumps(doc, indent=2))
         print(where, file=sys.stderr)
@@ -146,6 +153,21 @@ def _plan(args: argparse.Namespace) -> int:
         print(describe_plan(res))
         print(where)
     _say_ignored(args)
+    return EXIT_OK
+
+
+def _export(args: argparse.Namespace) -> int:
+    from .export.urdf import urdf_text, write_urdf
+    from .model.chain import load_chain
+
+    chain = load_chain(args.chain)
+    if args.out == "-":
+        sys.stdout.write(urdf_text(chain))
+        return EXIT_OK
+    out = Path(args.out) if args.out else Path(f"{chain.name}.urdf")
+    if out.is_dir():
+        raise InputError(out, None, "--out is a folder; give the URDF file's name")
+    print(write_urdf(chain, out))
     return EXIT_OK
 
 
@@ -277,7 +299,8 @@ def build_parser() -> argparse.ArgumentParser:
                         **sub_options,
                         description="Plan a collision-free, jerk-limited joint trajectory from a start "
                                     "configuration to the configuration a task asks for, and write "
-                                    "trajectory.csv, plan.json, configuration.png and trajectory.png.")
+                                    "trajectory.csv, plan.json, configuration.png, trajectory.png "
+                                    "and animation.gif (animation.mp4 when ffmpeg is present).")
     pl.add_argument("--from", dest="from_", required=True, metavar="START",
                     help="start: 'current' (cases/current.toml), a state file (q_deg), the "
                          "plan.json of an earlier plan (its end configuration), or a case (its "
@@ -300,6 +323,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--strict", action="store_true",
                     help="when the goal (or a start case) can be met only as a best compromise: "
                          "exit 1 and write nothing, instead of planning to the compromise")
+    pl.add_argument("--no-animation", dest="animation", action="store_false",
+                    help="skip animation.gif (animation.mp4 with ffmpeg), the film of the motion: "
+                         "drawing it takes about as long as planning (benchmarks/animation_time.py)")
     pl.add_argument("--json", action="store_true", help="print plan.json's content on stdout too")
     pl.set_defaults(run=_plan)
 
@@ -332,6 +358,17 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--no-plots", dest="plots", action="store_false",
                        help="skip the PNG figures")
     bench.set_defaults(run=_bench)
+
+    export = sub.add_parser("export", help="write the chain in another tool's format (URDF)",
+                            **sub_options,
+                            description="Write the chain as a URDF robot description: one link per "
+                                        "module, named as the module, whose frame is the module "
+                                        "frame; revolute joints named qa1..qb12 as in plan.json.")
+    export.add_argument("format", choices=("urdf",), help="urdf (the only format so far)")
+    export.add_argument("--chain", default="smsrs9",
+                        help="chain file or bundled name (default smsrs9)")
+    export.add_argument("--out", help="file to write (default <chain name>.urdf; - for stdout)")
+    export.set_defaults(run=_export)
     return parser
 
 

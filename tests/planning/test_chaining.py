@@ -15,15 +15,19 @@ def forward(tmp_path_factory):
     """current -> case1 through the command line, then back: from its plan.json to current."""
     root = tmp_path_factory.mktemp("chain")
     there, back = root / "there", root / "back"
-    assert cli.main(["plan", "--from", "current", "--to", "case1", "--out", str(there), "-q"]) == 0
+    assert cli.main(["plan", "--from", "current", "--to", "case1", "--out", str(there), "-q",
+                     "--no-animation"]) == 0
     assert cli.main(["plan", "--from", str(there / "plan.json"), "--to", "current",
-                     "--out", str(back), "-q"]) == 0
+                     "--out", str(back), "-q", "--no-animation"]) == 0
     return root, (json.loads((there / "plan.json").read_text()),
                   json.loads((back / "plan.json").read_text()))
 
 
-def _csv(path):
-    return np.loadtxt(path, delimiter=",", skiprows=1)
+def _q_deg(path):
+    """The joint-angle columns (deg) of a trajectory.csv, one row per sample."""
+    header = path.read_text().splitlines()[0].split(",")
+    table = np.loadtxt(path, delimiter=",", skiprows=1)
+    return table[:, [i for i, name in enumerate(header) if name.endswith("_q_deg")]]
 
 
 def test_the_way_back_starts_where_the_plan_ended(forward):
@@ -31,9 +35,10 @@ def test_the_way_back_starts_where_the_plan_ended(forward):
     assert back["start"]["kind"] == "plan" and back["start"]["name"] == "case1"
     np.testing.assert_allclose(back["start"]["q_deg"], there["goal"]["q_deg"], rtol=0, atol=1e-12)
     # the first sample of the way back is the last sample of the way there
-    a, b = _csv(root / "there" / "trajectory.csv"), _csv(root / "back" / "trajectory.csv")
-    np.testing.assert_allclose(b[0, 1::3], a[-1, 1::3], rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(b[-1, 1::3], np.zeros(24))  # and it ends at current
+    a, b = _q_deg(root / "there" / "trajectory.csv"), _q_deg(root / "back" / "trajectory.csv")
+    assert a.shape[1] == b.shape[1] == 24
+    np.testing.assert_allclose(b[0], a[-1], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(b[-1], np.zeros(24))  # and it ends at current
     # no IK was solved for the start, so nothing moved that the forward plan did not move
     np.testing.assert_allclose(back["joint_motion_deg"], -np.array(there["joint_motion_deg"]),
                                rtol=0, atol=1e-9)
@@ -43,7 +48,7 @@ def test_default_out_folder_is_named_after_the_plans_goal(forward, tmp_path, mon
     root, _ = forward
     monkeypatch.chdir(tmp_path)
     assert cli.main(["plan", "--from", str(root / "there" / "plan.json"), "--to", "current",
-                     "-q"]) == 0
+                     "-q", "--no-animation"]) == 0
     assert (tmp_path / "out" / "case1-to-current" / "plan.json").is_file()
 
 

@@ -88,12 +88,13 @@ def test_start_closer_than_the_margin_is_bad_input(tmp_path, capsys):
     assert len(err) == 1 and "closer than the 10 mm clearance margin" in err[0]
     assert not out.exists()
     assert cli.main(["plan", "--from", str(state), "--to", "current", "--out", str(out),
-                     "--clearance-margin-m", "0.001", "-q"]) == 0
+                     "--clearance-margin-m", "0.001", "-q", "--no-animation"]) == 0
 
 
 def test_report_names_the_closest_moving_pair(tmp_path, capsys):
     out = tmp_path / "o"
-    assert cli.main(["plan", "--from", "current", "--to", "contact", "--out", str(out)]) == 0
+    assert cli.main(["plan", "--from", "current", "--to", "contact", "--out", str(out),
+                     "--no-animation"]) == 0
     doc = json.loads((out / "plan.json").read_text())
     assert set(doc["closest_pair"]) == {"a1", "b1"}
     assert doc["min_clearance_m"] == pytest.approx(DEFAULT_CLEARANCE_MARGIN_M, abs=1e-4)
@@ -117,7 +118,7 @@ def test_strict_refuses_a_compromise_and_writes_nothing(tmp_path, capsys):
 def test_strict_plans_a_goal_that_is_met(tmp_path):
     out = tmp_path / "o"
     assert cli.main(["plan", "--from", "current", "--to", "case3", "--out", str(out), "--strict",
-                     "-q"]) == 0
+                     "-q", "--no-animation"]) == 0
     assert (out / "plan.json").is_file()
 
 
