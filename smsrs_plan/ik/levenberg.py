@@ -4,8 +4,8 @@ first try of every ``fast`` start (stage 0 of :mod:`smsrs_plan.ik.multistart`).
 The residual is the one the IPOPT least-squares stage (:func:`smsrs_plan.ik.polish.least_squares`)
 squares and sums, per task pair ``k`` and only the errors the task kind scores:
 ``(p_k − p̂_k)/‖p̂_k‖`` (3 numbers) and ``vec(R_k − R̂_k)/‖R̂_k‖_F`` (9), followed by one
-collision row per module pair the joints can move, ``max(0, r_i + r_j + LM_CLEARANCE_M − ‖p_i − p_j‖)``
-(metres; zero once the pair has that gap): the zero-residual answer is then collision-free by
+collision row per module pair the joints can move, ``max(0, r_i + r_j + m + LM_CLEARANCE_M −
+‖p_i − p_j‖)`` (metres, m the fitness's clearance margin; zero once the pair has that gap): the zero-residual answer is then collision-free by
 construction (measured: without these rows one a4-b4 pose target in ten needed several
 starts, up to 16, because the task was met with overlapping modules). Each start runs first on
 the task rows alone (a VM step costs about half); only an answer that meets the task with
@@ -77,7 +77,7 @@ def _residual(model: SymbolicModel, collisions: bool = True) -> tuple[ca.SX, int
     if not keep or not collisions:
         return task, task.numel()
     distance = ca.sqrt(model.sq_distance[keep])
-    hinge = ca.fmax(0, model.min_distance[keep] + LM_CLEARANCE_M - distance)
+    hinge = ca.fmax(0, model.collision_distance[keep] + LM_CLEARANCE_M - distance)  # + margin
     return ca.vertcat(task, hinge), task.numel()
 
 
