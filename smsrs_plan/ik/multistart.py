@@ -44,6 +44,7 @@ starts land in the best basin, so 8 starts all miss it with probability 0.5â¸ â
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 
@@ -90,7 +91,7 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
                n_candidates: int = 1, n_sample: int = 1024, min_distance_rad: float = 0.3,
                time_budget_s: float | None = None, screen_options: dict | None = None,
                ipopt_options: dict | None = None, lm_starts: int = LM_STARTS,
-               lm_probe: int = LM_PROBE) -> MultistartResult:
+               lm_probe: int = LM_PROBE, x0: np.ndarray | None = None) -> MultistartResult:
     """Multistart least-squares screening + IPOPT polish of the best basins (see module doc).
 
     ``time_budget_s``: wall time after which no new start is screened (the polish of the
@@ -99,6 +100,8 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
     ``n_sample``: uniform points evaluated by the paper fitness (one ``fitness.batch`` call);
     every other start is the next best of them that is more than ``min_distance_rad`` (max
     norm) from the sampled starts already used, the others are fresh uniform points.
+    ``x0``: an initial guess (rad): the first start of stage 0 and the first start screened
+    by IPOPT (there it counts as an independent start).
     """
     t0 = time.perf_counter()
     rng = np.random.default_rng([seed, 2])
@@ -113,9 +116,10 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
         if f < best_f:
             best_q, best_f = q, f
 
+    guess = None if x0 is None else np.clip(np.asarray(x0, float), lo, hi)
     lm, colliding = _levenberg_stage(fitness, seed, ftol, lm_starts, lm_probe,
                                      None if time_budget_s is None else t0 + time_budget_s,
-                                     min_distance_rad)
+                                     min_distance_rad, guess)
     log.extend(lm["log"])
     consider(lm["q"], lm["f"])
     if best_f <= ftol:
@@ -143,6 +147,8 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
                                     lm_iterations=lm["iterations"],
                                     timing_s={"screen": time.perf_counter() - t0, "polish": 0.0})
     starts = _starts(fitness, rng, n_sample, min_distance_rad)
+    if guess is not None:
+        starts = itertools.chain([guess], starts)
     paths = [fitness.model.kin.joints_between(i, j) for i, j in fitness.model.pair_modules]
     best_ls: tuple[float, np.ndarray] | None = None
     for start in range(max_starts):
@@ -201,8 +207,8 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
 
 
 def _levenberg_stage(fitness: Fitness, seed: int, ftol: float, lm_starts: int,
-                     lm_probe: int, deadline: float | None,
-                     min_distance_rad: float) -> tuple[dict, list[np.ndarray]]:
+                     lm_probe: int, deadline: float | None, min_distance_rad: float,
+                     guess: np.ndarray | None = None) -> tuple[dict, list[np.ndarray]]:
     """Stage 0: LM from the best diverse of LM_POOL uniform points (stream ``[seed, 3]``)
     until one meets the task to ftol;
     no new start after ``deadline`` (``time.perf_counter()`` seconds) but the first.
@@ -213,6 +219,8 @@ def _levenberg_stage(fitness: Fitness, seed: int, ftol: float, lm_starts: int,
     best_q, best_f, log, colliding, total = None, math.inf, [], [], 0
     residual_starts = 0
     starts = _starts(fitness, rng, LM_POOL, min_distance_rad, uniform_every=False)
+    if guess is not None:  # an initial guess goes first
+        starts = itertools.chain([guess], starts)
     for start in range(lm_starts):
         if deadline is not None and start > 0 and time.perf_counter() > deadline:
             break
@@ -232,7 +240,7 @@ def _levenberg_stage(fitness: Fitness, seed: int, ftol: float, lm_starts: int,
         if f <= ftol:
             break
         if info["cost"] < ZERO_RESIDUAL:
-            if len(colliding) < LM_COLLIDING and fitness.clearances_m(q).min() <= 0:
+            if len(colliding) < LM_COLLIDING and fitness.terms(q)[2] > 0:  # overlap or margin
                 colliding.append(q)
         else:
             residual_starts += 1

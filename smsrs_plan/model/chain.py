@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 
 from . import bounds
-from .files import Fields, InputError, read_document, resolve_file
+from .files import Fields, InputError, expect_kind, read_document, resolve_file
 
 __all__ = ["Row", "Module", "Chain", "load_chain", "dh_transform"]
 
@@ -192,6 +192,7 @@ def _load_chain_file(path: str, mtime_ns: int = 0, size: int = 0) -> Chain:
     """The chain of the file at ``path``; ``mtime_ns`` and ``size`` only key the cache."""
     doc = read_document(path)
     top = Fields(path, doc)
+    expect_kind(path, doc, "chain")
     top.reject_unknown({"name", "description", "modules", "side_a", "side_b"})
     name = top.string("name", Path(path).stem)
     rows = {}
