@@ -106,7 +106,7 @@ def check_options(*, method: str, seed, iterations, ftol, n_polish, n_starts, re
     bounds.check_seed(seed)
     bounds.check_count(iterations, "iterations", maximum=bounds.MAX_ITERATIONS)
     bounds.check_count(n_polish, "n_polish", maximum=bounds.MAX_STARTS)
-    bounds.check_count(n_starts, "n_starts", maximum=bounds.MAX_STARTS)
+    bounds.check_count(n_starts, "n_starts", minimum=0, maximum=bounds.MAX_STARTS)
     bounds.check_real(ftol, "ftol", minimum=0.0)
     bounds.check_real(reached_tol, "reached_tol", minimum=0.0, strict_minimum=True)
     bounds.check_real(time_budget_s, "time_budget_s", minimum=0.0, strict_minimum=True,
@@ -213,6 +213,9 @@ def solve_fitness(fitness: Fitness, *, method: str = "fast", seed: int = 0,
             raise ValueError(f"q0 must hold {fitness.n_joints} finite joint angles (rad), "
                              f"not {q0.size} values")
         q0 = np.clip(q0, fitness.lower_rad, fitness.upper_rad)
+    elif method == "ipopt" and n_starts == 0:
+        raise ValueError("n_starts must be at least 1 for method 'ipopt' without q0 (it has no "
+                         "other start)")
     t_start = time.perf_counter() if _t_start is None else _t_start
     what = f"IK of {fitness.case.name} ({label(method)})"
     with progress(what):

@@ -196,7 +196,7 @@ def test_fitness_checks_the_shape_of_q(cases, chain):
 @pytest.mark.parametrize("option, value, kind", [
     ("seed", None, TypeError), ("seed", "3", TypeError), ("seed", True, TypeError),
     ("seed", [1, 2], TypeError), ("seed", -1, ValueError), ("iterations", 0, ValueError),
-    ("n_starts", 0, ValueError), ("reached_tol", -1.0, ValueError),
+    ("n_starts", -1, ValueError), ("reached_tol", -1.0, ValueError),
     ("reached_tol", math.nan, ValueError), ("time_budget_s", -1.0, ValueError),
     ("iterations", 10**12, ValueError),
 ])
@@ -205,6 +205,12 @@ def test_solve_ik_names_the_bad_argument(cases, option, value, kind):
     for method in ("fast", "shcp"):
         with pytest.raises(kind, match=option):
             solve_ik(cases["case3"], method=method, **{option: value})
+
+
+def test_ipopt_without_any_start_is_a_value_error(cases):
+    from smsrs_plan import solve_ik
+    with pytest.raises(ValueError, match="n_starts"):  # was: q_rad must have 24 entries, not 1
+        solve_ik(cases["case3"], method="ipopt", n_starts=0)
 
 
 @pytest.mark.parametrize("option, value, kind", [
