@@ -22,7 +22,8 @@ import traceback
 import warnings
 from pathlib import Path
 
-from .model.files import InputError, OutputError
+from .model import bounds
+from .model.files import InputError, OutputError, printable
 
 __all__ = ["main", "build_parser", "EXIT_CODES"]
 
@@ -75,35 +76,40 @@ def _bench(args: argparse.Namespace) -> int:
     from .bench.runs import parse_algorithms, progress_to_stderr, run_bench, write_outputs
     from .model.cases import load_case
 
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise InputError(args.out, None, "--out must be a folder, and this is a file")
+    from .model.files import check_output_dir
+
+    check_output_dir(args.out)  # a bad --out fails now, not after the runs
+    algorithms = parse_algorithms(args.algorithms)
     cases = [c.strip() for c in args.cases.split(",") if c.strip()]
     if not cases:
         raise InputError("--cases", None, "no case given")
     case_files = {}
     for case in cases:
         case_files.setdefault(load_case(case).name, case)  # bad names fail here, before any run
-    algorithms = parse_algorithms(args.algorithms)
     rows, histories = run_bench(cases, algorithms, runs=args.runs, iterations=args.iterations,
                                 evaluations=args.evaluations, jobs=args.jobs,
                                 first_seed=args.first_seed, progress=progress_to_stderr,
                                 scheduler=args.scheduler)
-    written = write_outputs(args.out, rows, histories)
-    if args.plots:
-        from .bench.figures import plot_bench
-        written += plot_bench(args.out, case_files=case_files)
+    try:
+        written = write_outputs(args.out, rows, histories)
+        if args.plots:
+            from .bench.figures import plot_bench
+            written += plot_bench(args.out, case_files=case_files)
+    except OSError as err:
+        raise OutputError(err.filename or args.out, f"cannot be written ({err.strerror or err})") from None
     for path in written:
         print(path)
     return EXIT_OK
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from .planning.outputs import plan_document, trajectory_csv, write_plan_files
+    from .model.files import check_output_dir
+    from .planning.outputs import check_plan_dir, plan_document, trajectory_csv, write_plan_files
     from .planning.pipeline import CompromiseError, PlanningError, describe_plan, plan
 
     out = Path(args.out) if args.out else None
-    if out is not None and out.exists() and not out.is_dir():
-        raise InputError(out, None, "--out exists and is not a folder")
+    # a bad --out fails in milliseconds, before the solve (the default one: its parent "out")
+    check_plan_dir(out) if out is not None else check_output_dir(Path("out"))
     try:
         res = plan(args.from_, args.to, chain=args.chain, ik_select=args.ik_select, seed=args.seed,
                    method=args.method, iterations=_iterations(args), dt_s=args.dt,
@@ -124,9 +130,7 @@ def _plan(args: argparse.Namespace) -> int:
                     "deg); the plan goes there (--strict refuses)")
     if out is None:
         out = Path("out") / f"{res.start.name}-to-{res.goal.name}"
-        if out.exists() and not out.is_dir():
-            raise InputError(out, None, "the default output folder exists and is not a folder "
-                                        "(pass --out)")
+        check_plan_dir(out)
     from .planning.figures import configuration_figure, png_bytes, trajectory_figure  # matplotlib only here
 
     from .progress import progress
@@ -145,7 +149,7 @@ def _plan(args: argparse.Namespace) -> int:
     doc["files"] = [*files, "plan.json"]
     files["plan.json"] = json.dumps(doc, indent=2) + "\n"
     write_plan_files(out, files)
-    where = f"files in {out}/: {', '.join(doc['files'])}"
+    where = f"files in {printable(out)}/: {', '.join(doc['files'])}"
     if args.json:
         print(json.dumps(doc, indent=2))
         print(where, file=sys.stderr)
@@ -176,31 +180,50 @@ def _stem(ref: str) -> str:
     return name.rsplit(".", 1)[0] if name.endswith((".toml", ".json")) else name
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, not {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, not {text}")
-    return value
+def _short(text: str) -> str:
+    return repr(text if len(text) <= 40 else text[:37] + "...")
 
 
-def _whole_number(minimum: int, rule: str):
-    """An argparse type: a whole number ≥ ``minimum``; ``rule`` says so in the error."""
-    def parse(text: str) -> int:
+def _real(minimum: float = 0.0, maximum: float = math.inf):
+    """An argparse type: a number > ``minimum`` (when 0) or ≥ it, at most ``maximum``."""
+    def parse(text: str) -> float:
         try:
-            value = int(text)
+            value = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a whole number, not {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"{rule}, not {value}")
+            raise argparse.ArgumentTypeError(f"must be a number, not {_short(text)}") from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"must be a positive number, not {_short(text)}")
+        if not minimum <= value <= maximum:
+            raise argparse.ArgumentTypeError(f"must be within {minimum:g} .. {maximum:g}, "
+                                             f"not {value:g}")
         return value
     return parse
 
 
+_positive_float = _real()
+
+
+def _whole_number(minimum: int, rule: str, maximum: int | None = None):
+    """An argparse type: a whole number ≥ ``minimum`` (and ≤ ``maximum``); ``rule`` says so."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a whole number, not {_short(text)}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{rule}, not {value}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"must be at most {maximum}, not {value}")
+        return value
+    return parse
+
+
+def _count(maximum: int):
+    return _whole_number(1, "must be at least 1", maximum)
+
+
 _positive_int = _whole_number(1, "must be at least 1")
-_seed = _whole_number(0, "must not be negative")
+_seed = _whole_number(0, "must not be negative", bounds.SEED_MAX)
 
 
 DEFAULT_ITERATIONS = 1000  # the paper's
@@ -236,10 +259,10 @@ def _add_ik_options(parser: argparse.ArgumentParser, *, chain_default: str,
     parser.add_argument("--method", default="fast", choices=METHODS, metavar="METHOD",
                         help=_method_help())
     parser.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
-    parser.add_argument("--iterations", type=_positive_int, default=None,
+    parser.add_argument("--iterations", type=_count(bounds.MAX_ITERATIONS), default=None,
                         help=f"iterations of the global search (default {DEFAULT_ITERATIONS}, as "
-                             "in the paper; --method fast has none and ignores it)")
-    parser.add_argument("--time-budget", type=_positive_float, default=None, metavar="SECONDS",
+                             "in the paper, at most {bounds.MAX_ITERATIONS}; --method fast has none and ignores it)")
+    parser.add_argument("--time-budget", type=_real(maximum=bounds.TIME_BUDGET_MAX_S), default=None, metavar="SECONDS",
                         help="wall time after which no new search stage or start begins (every "
                              "method; the stage running finishes, so the total can be longer)")
     parser.add_argument("--clearance-margin-m", type=_non_negative_float, default=margin_default_m,
@@ -252,12 +275,22 @@ class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (exit 2) instead of a usage block."""
 
     def error(self, message: str):
-        text = " ".join(message.split())  # one line, whatever the value held
+        text = " ".join(printable(message).split())  # one line, whatever the value held
         self.exit(EXIT_INPUT, f"{self.prog}: error: {text} (see {self.prog} --help)\n")
 
 
+NAMES_RULE = ("names and paths: a bundled name ({names}: no folder, no .toml/.json suffix) is "
+              "always the bundled file; anything else is a path (write ./case1 for a file named "
+              "case1 in the working folder)")
+
+
 def _exit_code_text() -> str:
-    return "exit codes:\n" + "\n".join(f"  {code:>3}  {text}" for code, text in EXIT_CODES.items())
+    import textwrap
+
+    from .model.files import bundled_names
+    rule = textwrap.fill(NAMES_RULE.format(names=", ".join(bundled_names())), width=90)
+    return (rule + "\n\nexit codes:\n"
+            + "\n".join(f"  {code:>3}  {text}" for code, text in EXIT_CODES.items()))
 
 
 def _common_options() -> argparse.ArgumentParser:
@@ -309,8 +342,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="goal: a case (bundled name or file; its IK is solved) or a state file")
     pl.add_argument("--out", help="output folder (default out/<from>-to-<to>/; a plan.json "
                                   "start is named after that plan's goal)")
-    pl.add_argument("--dt", type=_positive_float, default=0.1,
-                    help="trajectory sample period in seconds (default 0.1)")
+    pl.add_argument("--dt", type=_real(bounds.DT_MIN_S, bounds.DT_MAX_S), default=0.1,
+                    help=f"trajectory sample period in seconds, {bounds.DT_MIN_S:g} .. "
+                         f"{bounds.DT_MAX_S:g} (default 0.1); a plan has at most "
+                         f"{bounds.MAX_SAMPLES} samples")
     pl.add_argument("--ik-select", choices=("nearest", "best"), default="nearest",
                     help="nearest (default): among equally accurate IK solutions the one nearest "
                          "the start; best: the IK's own solution")
@@ -341,14 +376,16 @@ def build_parser() -> argparse.ArgumentParser:
                             "cma is CMA-ES, ...) or groups: paper (SHCP and the 15 compared "
                             "algorithms), gradient (ipopt and every <algorithm>+ipopt), all "
                             "(default)")
-    bench.add_argument("--runs", type=_positive_int, default=10,
-                       help="seeded runs per case and algorithm (default 10)")
+    bench.add_argument("--runs", type=_count(bounds.MAX_RUNS), default=10,
+                       help=f"seeded runs per case and algorithm (default 10, at most "
+                            f"{bounds.MAX_RUNS})")
     bench.add_argument("--first-seed", type=_seed, default=0, help="seed of the first run")
-    bench.add_argument("--iterations", type=_positive_int, default=1000,
-                       help="iterations per run (default 1000, as in the paper)")
-    bench.add_argument("--evaluations", type=_positive_int, default=None,
+    bench.add_argument("--iterations", type=_count(bounds.MAX_ITERATIONS), default=1000,
+                       help=f"iterations per run (default 1000, as in the paper; at most "
+                            f"{bounds.MAX_ITERATIONS})")
+    bench.add_argument("--evaluations", type=_count(bounds.MAX_EVALUATIONS), default=None,
                        help="instead: the same number of fitness evaluations for every run")
-    bench.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1,
+    bench.add_argument("--jobs", type=_count(bounds.MAX_JOBS), default=os.cpu_count() or 1,
                        help="worker processes (default: the machine's CPU count)")
     bench.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="run on a Dask distributed cluster: its scheduler's address "
@@ -382,7 +419,7 @@ def _configure_logging(args: argparse.Namespace) -> None:
 
 
 def _one_line(text: str) -> str:
-    return " ".join(str(text).split())
+    return " ".join(printable(text).split())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -394,18 +431,18 @@ def main(argv: list[str] | None = None) -> int:
         try:
             code = args.run(args)
         except InputError as err:
-            _flush_warnings(caught, args)
+            _flush_warnings(caught, args, failed=True)
             print(f"smsrs-plan: error: {_one_line(err)}", file=sys.stderr)
             return EXIT_INPUT
         except OutputError as err:
-            _flush_warnings(caught, args)
+            _flush_warnings(caught, args, failed=True)
             print(f"smsrs-plan: cannot write output: {_one_line(err)}", file=sys.stderr)
             return EXIT_OUTPUT
         except KeyboardInterrupt:
             print("smsrs-plan: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
         except Exception as err:  # a bug, not the user's input: say so in one line
-            _flush_warnings(caught, args)
+            _flush_warnings(caught, args, failed=True)
             if args.verbose:
                 traceback.print_exc()
             hint = "" if args.verbose else " (run with --verbose for the traceback)"
@@ -416,8 +453,10 @@ def main(argv: list[str] | None = None) -> int:
     return code
 
 
-def _flush_warnings(caught: list, args: argparse.Namespace) -> None:
-    if args.quiet:
+def _flush_warnings(caught: list, args: argparse.Namespace, *, failed: bool = False) -> None:
+    """Print the gathered warnings once each; after an error only with --verbose (the error is
+    the one line a failed run prints)."""
+    if args.quiet or (failed and not args.verbose):
         return
     seen = set()
     for w in caught:

@@ -31,6 +31,7 @@ import time
 import numpy as np
 from ..model.result import Result
 
+from ..model import bounds
 from ..model.cases import Case, load_case
 from ..model.chain import Chain, load_chain
 from ..model.fitness import Fitness, build_fitness, pair_errors
@@ -97,9 +98,27 @@ class IKResult(Result):
         }
 
 
+def check_options(*, method: str, seed, iterations, ftol, n_polish, n_starts, reached_tol,
+                  time_budget_s) -> None:
+    """TypeError / ValueError naming the first argument of :func:`solve_ik` that cannot be used."""
+    if not isinstance(method, str) or method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    bounds.check_seed(seed)
+    bounds.check_count(iterations, "iterations", maximum=bounds.MAX_ITERATIONS)
+    bounds.check_count(n_polish, "n_polish", maximum=bounds.MAX_STARTS)
+    bounds.check_count(n_starts, "n_starts", minimum=0, maximum=bounds.MAX_STARTS)
+    bounds.check_real(ftol, "ftol", minimum=0.0)
+    bounds.check_real(reached_tol, "reached_tol", minimum=0.0, strict_minimum=True)
+    bounds.check_real(time_budget_s, "time_budget_s", minimum=0.0, strict_minimum=True,
+                      maximum=bounds.TIME_BUDGET_MAX_S, allow_none=True)
+
+
 def _as_case_and_chain(case: Case | str | os.PathLike, chain: Chain | str | os.PathLike | None):
     if chain is not None and not isinstance(chain, Chain):
         chain = load_chain(chain)
+    if not isinstance(case, (Case, str, os.PathLike)):
+        raise TypeError(f"case must be a Case, a case file or a bundled name, not "
+                        f"{type(case).__name__}")
     if not isinstance(case, Case):
         case = load_case(case, chain)
     return case, chain or load_chain(case.chain)
@@ -157,8 +176,8 @@ def solve_ik(case: Case | str | os.PathLike, chain: Chain | str | os.PathLike | 
         each other must keep; closer counts as a collision (``build_fitness``). Default 0, the
         paper's test (``smsrs-plan plan`` uses 5 mm).
     """
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    check_options(method=method, seed=seed, iterations=iterations, ftol=ftol, n_polish=n_polish,
+                  n_starts=n_starts, reached_tol=reached_tol, time_budget_s=time_budget_s)
     t_start = time.perf_counter()
     case, chain = _as_case_and_chain(case, chain)
     fitness = build_fitness(case, chain,
@@ -186,16 +205,17 @@ def solve_fitness(fitness: Fitness, *, method: str = "fast", seed: int = 0,
                   _t_start: float | None = None) -> IKResult:
     """:func:`solve_ik` on a fitness already built (``model.fitness.build_fitness``): the same
     options, for a caller that uses the same fitness afterwards (the planner)."""
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
-    if time_budget_s is not None and not (math.isfinite(time_budget_s) and time_budget_s > 0):
-        raise ValueError(f"time_budget_s must be a positive number of seconds, not {time_budget_s}")
+    check_options(method=method, seed=seed, iterations=iterations, ftol=ftol, n_polish=n_polish,
+                  n_starts=n_starts, reached_tol=reached_tol, time_budget_s=time_budget_s)
     if q0 is not None:
         q0 = np.asarray(q0, dtype=float).reshape(-1)
         if q0.size != fitness.n_joints or not np.all(np.isfinite(q0)):
             raise ValueError(f"q0 must hold {fitness.n_joints} finite joint angles (rad), "
                              f"not {q0.size} values")
         q0 = np.clip(q0, fitness.lower_rad, fitness.upper_rad)
+    elif method == "ipopt" and n_starts == 0:
+        raise ValueError("n_starts must be at least 1 for method 'ipopt' without q0 (it has no "
+                         "other start)")
     t_start = time.perf_counter() if _t_start is None else _t_start
     what = f"IK of {fitness.case.name} ({label(method)})"
     with progress(what):

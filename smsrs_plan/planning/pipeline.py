@@ -30,10 +30,11 @@ import numpy as np
 from ..model.result import Result
 
 from ..ik.nearest import nearest_solution
-from ..ik.solve import IKResult, default_compiled, result_at, solve_fitness
-from ..model.cases import Case, case_from_document, state_from_document
+from ..ik.solve import IKResult, check_options, default_compiled, result_at, solve_fitness
+from ..model.cases import Case, case_from_document, chain_file, state_from_document
 from ..model.chain import Chain, load_chain
-from ..model.files import Fields, InputError, read_document, resolve_file
+from ..model import bounds
+from ..model.files import Fields, InputError, printable, read_document, resolve_file
 from ..model.fitness import Fitness, build_fitness
 from ..model.kinematics import kinematics, module_pairs, pair_clearances_m
 from ..progress import progress
@@ -93,7 +94,7 @@ class PlanResult(Result):
 
 
 def _stem(ref: str) -> str:
-    name = Path(ref).name
+    name = printable(Path(ref).name)
     for suffix in (".toml", ".json"):
         if name.endswith(suffix):
             return name[: -len(suffix)]
@@ -149,7 +150,7 @@ def _chain_for(chain, docs: list[tuple[Path, dict]]) -> Chain:
             named.append((path, _plan_chain_ref(path, doc)))
         elif "chain" in doc:
             f = Fields(path, doc)
-            ref = resolve_file(f.string("chain"), what="chain", relative_to=path.parent).resolve()
+            ref = chain_file(f.string("chain"), path)
             named.append((path, ref))
     refs = {ref for _, ref in named}
     if len(refs) > 1:
@@ -203,12 +204,17 @@ def _array_endpoint(value, chain: Chain, role: str, margin_m: float) -> tuple[np
 
 def _check_state(chain: Chain, q: np.ndarray, source, role: str, margin_m: float = 0.0,
                  field: str | None = "q_deg") -> None:
+    """One rule for touching: a state whose closest pair is nearer than
+    ``bounds.STATE_CLEARANCE_M`` (1 µm, a thousand times the clearance below which the motion
+    check stops) is refused here, so every accepted state is one the motion check can leave."""
     c = pair_clearances_m(chain, q)
     k = int(np.argmin(c))
-    if c[k] <= 0:
+    if c[k] < bounds.STATE_CLEARANCE_M:
         i, j = _pair_names(chain, k)
-        raise InputError(source, field, f"modules {i} and {j} overlap (clearance {c[k] * 1e3:.1f} "
-                                        f"mm): the {role} must be collision-free")
+        what = "overlap" if c[k] <= 0 else "touch"
+        raise InputError(source, field, f"modules {i} and {j} {what} (clearance {c[k]:.3g} m, "
+                                        f"less than {bounds.STATE_CLEARANCE_M:g} m): the {role} "
+                                        "must be collision-free")
     moving = kinematics(chain).moving
     if margin_m > 0 and moving.size:
         k = int(moving[np.argmin(c[moving])])
@@ -286,6 +292,10 @@ def plan(start, goal, *, chain: Chain | str | os.PathLike | None = None,
     """
     if ik_select not in IK_SELECT:
         raise ValueError(f"ik_select must be one of {IK_SELECT}, not {ik_select!r}")
+    check_options(method=method, seed=seed, iterations=iterations, ftol=0.0, n_polish=1,
+                  n_starts=1, reached_tol=1.0, time_budget_s=time_budget_s)
+    bounds.check_real(dt_s, "dt_s", minimum=bounds.DT_MIN_S, maximum=bounds.DT_MAX_S)
+    bounds.check_real(fitness_tol, "fitness_tol", minimum=0.0)
     if not (math.isfinite(clearance_margin_m) and clearance_margin_m >= 0):
         raise ValueError(f"clearance_margin_m must be a finite number >= 0, not {clearance_margin_m}")
     margin = float(clearance_margin_m)
