@@ -22,7 +22,8 @@ import traceback
 import warnings
 from pathlib import Path
 
-from .model.files import InputError, OutputError
+from .model import bounds
+from .model.files import InputError, OutputError, printable
 
 __all__ = ["main", "build_parser", "EXIT_CODES"]
 
@@ -30,7 +31,8 @@ EXIT_OK, EXIT_COMPROMISE, EXIT_INPUT, EXIT_NO_PLAN, EXIT_OUTPUT = 0, 1, 2, 3, 4
 EXIT_INTERNAL, EXIT_INTERRUPTED = 70, 130
 EXIT_CODES = {
     EXIT_OK: "done",
-    EXIT_COMPROMISE: "ik: the target cannot be met, the answer is the best compromise",
+    EXIT_COMPROMISE: "ik: the target cannot be met, the answer is the best compromise; "
+                     "plan --strict: the same, and nothing is written",
     EXIT_INPUT: "bad input: one line names the file or option, the field and what is wrong",
     EXIT_NO_PLAN: "plan: no collision-free plan exists (nothing is written)",
     EXIT_OUTPUT: "an output cannot be written (one line: which path, why; nothing is written)",
@@ -47,59 +49,97 @@ def _ik(args: argparse.Namespace) -> int:
 
     chain = load_chain(args.chain) if args.chain else None
     case = load_case(args.case, chain)
-    res = solve_ik(case, chain, method=args.method, seed=args.seed, iterations=args.iterations,
-                   reached_tol=args.reached_tol, time_budget_s=args.time_budget)
+    res = solve_ik(case, chain, method=args.method, seed=args.seed,
+                   iterations=_iterations(args), reached_tol=args.reached_tol,
+                   time_budget_s=args.time_budget, clearance_margin_m=args.clearance_margin_m)
     if args.json:
         print(json.dumps(res.to_json_dict(), indent=2))
     else:
         print(describe(res))
+    _say_ignored(args)
     return EXIT_OK if res.success else EXIT_COMPROMISE
+
+
+def _iterations(args: argparse.Namespace) -> int:
+    """--iterations (its default when not given)."""
+    return DEFAULT_ITERATIONS if args.iterations is None else args.iterations
+
+
+def _say_ignored(args: argparse.Namespace) -> None:
+    """After a run: the options the method took no notice of."""
+    if args.iterations is not None and args.method == "fast":
+        log.warning("warning: --iterations was ignored: --method fast has no global search "
+                    "(--time-budget limits it)")
 
 
 def _bench(args: argparse.Namespace) -> int:
     from .bench.runs import parse_algorithms, progress_to_stderr, run_bench, write_outputs
     from .model.cases import load_case
 
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise InputError(args.out, None, "--out must be a folder, and this is a file")
+    from .model.files import check_output_dir
+
+    check_output_dir(args.out)  # a bad --out fails now, not after the runs
+    algorithms = parse_algorithms(args.algorithms)
     cases = [c.strip() for c in args.cases.split(",") if c.strip()]
     if not cases:
         raise InputError("--cases", None, "no case given")
+    case_files = {}
     for case in cases:
-        load_case(case)  # bad names fail here, before any run
-    algorithms = parse_algorithms(args.algorithms)
+        case_files.setdefault(load_case(case).name, case)  # bad names fail here, before any run
     rows, histories = run_bench(cases, algorithms, runs=args.runs, iterations=args.iterations,
                                 evaluations=args.evaluations, jobs=args.jobs,
                                 first_seed=args.first_seed, progress=progress_to_stderr,
                                 scheduler=args.scheduler)
-    written = write_outputs(args.out, rows, histories)
-    if args.plots:
-        from .bench.figures import plot_bench
-        written += plot_bench(args.out)
+    try:
+        written = write_outputs(args.out, rows, histories)
+        if args.plots:
+            from .bench.figures import plot_bench
+            written += plot_bench(args.out, case_files=case_files)
+    except OSError as err:
+        raise OutputError(err.filename or args.out, f"cannot be written ({err.strerror or err})") from None
     for path in written:
         print(path)
     return EXIT_OK
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from .planning.outputs import plan_document, trajectory_csv, write_plan_files
-    from .planning.pipeline import PlanningError, describe_plan, plan
+    from .model.files import check_output_dir
+    from .planning.outputs import check_plan_dir, plan_document, trajectory_csv, write_plan_files
+    from .planning.pipeline import CompromiseError, PlanningError, describe_plan, plan
 
-    out = Path(args.out) if args.out else Path("out") / f"{_stem(args.from_)}-to-{_stem(args.to)}"
-    if out.exists() and not out.is_dir():
-        raise InputError(out, None, "--out exists and is not a folder")
+    out = Path(args.out) if args.out else None
+    # a bad --out fails in milliseconds, before the solve (the default one: its parent "out")
+    check_plan_dir(out) if out is not None else check_output_dir(Path("out"))
     try:
         res = plan(args.from_, args.to, chain=args.chain, ik_select=args.ik_select, seed=args.seed,
-                   method=args.method, iterations=args.iterations, dt_s=args.dt,
+                   method=args.method, iterations=_iterations(args), dt_s=args.dt,
+                   clearance_margin_m=args.clearance_margin_m, strict=args.strict,
+                   time_budget_s=args.time_budget,
                    path_method=args.path, trajectory=args.trajectory)
+    except CompromiseError as err:
+        print(f"smsrs-plan: not planned (--strict): {_one_line(err)}; nothing written",
+              file=sys.stderr)
+        return EXIT_COMPROMISE
     except PlanningError as err:
         print(f"smsrs-plan: no plan: {err}", file=sys.stderr)
         return EXIT_NO_PLAN
+    if res.ik is not None and not res.ik.reached:
+        worst = max(res.ik.pairs, key=lambda p: p["fitness"])
+        log.warning(f"warning: the goal {res.goal.name} is only a best compromise (fitness "
+                    f"{res.ik.fitness:.3e}; {worst['from']} -> {worst['to']} off by "
+                    f"{worst['position_error_m'] * 1e3:.1f} mm, {worst['attitude_error_deg']:.1f} "
+                    "deg); the plan goes there (--strict refuses)")
+    if out is None:
+        out = Path("out") / f"{res.start.name}-to-{res.goal.name}"
+        check_plan_dir(out)
     from .planning.figures import configuration_figure, png_bytes, trajectory_figure  # matplotlib only here
 
-    files = {"trajectory.csv": trajectory_csv(res),
-             "configuration.png": png_bytes(configuration_figure(res)),
-             "trajectory.png": png_bytes(trajectory_figure(res))}
+    from .progress import progress
+
+    with progress("drawing the figures"):
+        files = {"trajectory.csv": trajectory_csv(res),
+                 "configuration.png": png_bytes(configuration_figure(res)),
+                 "trajectory.png": png_bytes(trajectory_figure(res))}
     if args.animation:
         from .planning.animation import animation_file, frame_samples
 
@@ -110,13 +150,14 @@ def _plan(args: argparse.Namespace) -> int:
     doc["files"] = [*files, "plan.json"]
     files["plan.json"] = json.dumps(doc, indent=2) + "\n"
     write_plan_files(out, files)
-    where = f"files in {out}/: {', '.join(doc['files'])}"
+    where = f"files in {printable(out)}/: {', '.join(doc['files'])}"
     if args.json:
         print(json.dumps(doc, indent=2))
         print(where, file=sys.stderr)
     else:
         print(describe_plan(res))
         print(where)
+    _say_ignored(args)
     return EXIT_OK
 
 
@@ -140,57 +181,117 @@ def _stem(ref: str) -> str:
     return name.rsplit(".", 1)[0] if name.endswith((".toml", ".json")) else name
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, not {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, not {text}")
-    return value
+def _short(text: str) -> str:
+    return repr(text if len(text) <= 40 else text[:37] + "...")
 
 
-def _whole_number(minimum: int, rule: str):
-    """An argparse type: a whole number ≥ ``minimum``; ``rule`` says so in the error."""
-    def parse(text: str) -> int:
+def _real(minimum: float = 0.0, maximum: float = math.inf):
+    """An argparse type: a number > ``minimum`` (when 0) or ≥ it, at most ``maximum``."""
+    def parse(text: str) -> float:
         try:
-            value = int(text)
+            value = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a whole number, not {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"{rule}, not {value}")
+            raise argparse.ArgumentTypeError(f"must be a number, not {_short(text)}") from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"must be a positive number, not {_short(text)}")
+        if not minimum <= value <= maximum:
+            raise argparse.ArgumentTypeError(f"must be within {minimum:g} .. {maximum:g}, "
+                                             f"not {value:g}")
         return value
     return parse
 
 
+_positive_float = _real()
+
+
+def _whole_number(minimum: int, rule: str, maximum: int | None = None):
+    """An argparse type: a whole number ≥ ``minimum`` (and ≤ ``maximum``); ``rule`` says so."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a whole number, not {_short(text)}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{rule}, not {value}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"must be at most {maximum}, not {value}")
+        return value
+    return parse
+
+
+def _count(maximum: int):
+    return _whole_number(1, "must be at least 1", maximum)
+
+
 _positive_int = _whole_number(1, "must be at least 1")
-_seed = _whole_number(0, "must not be negative")
+_seed = _whole_number(0, "must not be negative", bounds.SEED_MAX)
 
 
-def _add_ik_options(parser: argparse.ArgumentParser, *, chain_default: str) -> None:
+DEFAULT_ITERATIONS = 1000  # the paper's
+
+
+def _method_help() -> str:
+    from .search.registry import GLOBAL_METHODS
+
+    names = ", ".join(f"{m.name} ({m.label})" if m.label.lower() != m.name else m.name
+                      for m in GLOBAL_METHODS.values())
+    return ("IK method: fast (default; multistart least-squares screening + IPOPT polish), "
+            "ipopt (IPOPT from uniform random starts), a global method alone: " + names +
+            "; or a global method followed by the IPOPT polish: <method>+ipopt, such as "
+            "shcp+ipopt (the paper's pipeline)")
+
+
+def _non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, not {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, not {text}")
+    return value
+
+
+def _add_ik_options(parser: argparse.ArgumentParser, *, chain_default: str,
+                    margin_default_m: float, margin_why: str) -> None:
     """The options every command that solves an IK shares."""
     from .search.registry import IK_METHODS as METHODS
 
     parser.add_argument("--chain", help=f"chain file or bundled name (default: {chain_default})")
     parser.add_argument("--method", default="fast", choices=METHODS, metavar="METHOD",
-                        help="IK method: fast (default; multistart screening + IPOPT), "
-                             "shcp+ipopt (the paper's SHCP, then IPOPT), or one of "
-                             + ", ".join(m for m in METHODS if m not in ("fast", "shcp+ipopt")))
+                        help=_method_help())
     parser.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
-    parser.add_argument("--iterations", type=_positive_int, default=1000,
-                        help="iterations of the global search (default 1000, as in the paper)")
+    parser.add_argument("--iterations", type=_count(bounds.MAX_ITERATIONS), default=None,
+                        help=f"iterations of the global search (default {DEFAULT_ITERATIONS}, as "
+                             "in the paper, at most {bounds.MAX_ITERATIONS}; --method fast has none and ignores it)")
+    parser.add_argument("--time-budget", type=_real(maximum=bounds.TIME_BUDGET_MAX_S), default=None, metavar="SECONDS",
+                        help="wall time after which no new search stage or start begins (every "
+                             "method; the stage running finishes, so the total can be longer)")
+    parser.add_argument("--clearance-margin-m", type=_non_negative_float, default=margin_default_m,
+                        metavar="METRES",
+                        help="gap every pair of modules that move relative to each other must "
+                             f"keep (default {margin_default_m:g}: {margin_why})")
 
 
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (exit 2) instead of a usage block."""
 
     def error(self, message: str):
-        text = " ".join(message.split())  # one line, whatever the value held
+        text = " ".join(printable(message).split())  # one line, whatever the value held
         self.exit(EXIT_INPUT, f"{self.prog}: error: {text} (see {self.prog} --help)\n")
 
 
+NAMES_RULE = ("names and paths: a bundled name ({names}: no folder, no .toml/.json suffix) is "
+              "always the bundled file; anything else is a path (write ./case1 for a file named "
+              "case1 in the working folder)")
+
+
 def _exit_code_text() -> str:
-    return "exit codes:\n" + "\n".join(f"  {code:>3}  {text}" for code, text in EXIT_CODES.items())
+    import textwrap
+
+    from .model.files import bundled_names
+    rule = textwrap.fill(NAMES_RULE.format(names=", ".join(bundled_names())), width=90)
+    return (rule + "\n\nexit codes:\n"
+            + "\n".join(f"  {code:>3}  {text}" for code, text in EXIT_CODES.items()))
 
 
 def _common_options() -> argparse.ArgumentParser:
@@ -221,11 +322,10 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Solve the inverse kinematics of a case (bundled name such as "
                                     "case1, or a path to a case file).")
     ik.add_argument("case", help="bundled case name (case1, case2, case3, contact) or a case file")
-    _add_ik_options(ik, chain_default="the one the case names")
+    _add_ik_options(ik, chain_default="the one the case names", margin_default_m=0.0,
+                    margin_why="the paper's test, spheres apart")
     ik.add_argument("--reached-tol", type=_positive_float, default=1e-10,
                     help="fitness up to which the target counts as reached (default 1e-10)")
-    ik.add_argument("--time-budget", type=_positive_float, default=None, metavar="SECONDS",
-                    help="fast method: start no new search after this wall time")
     ik.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     ik.set_defaults(run=_ik)
 
@@ -236,13 +336,17 @@ def build_parser() -> argparse.ArgumentParser:
                                     "trajectory.csv, plan.json, configuration.png, trajectory.png "
                                     "and animation.gif (animation.mp4 when ffmpeg is present).")
     pl.add_argument("--from", dest="from_", required=True, metavar="START",
-                    help="start: 'current' (cases/current.toml), a state file (q_deg), or a case "
-                         "(its IK is solved first)")
+                    help="start: 'current' (cases/current.toml), a state file (q_deg), the "
+                         "plan.json of an earlier plan (its end configuration), or a case (its "
+                         "IK is solved first)")
     pl.add_argument("--to", required=True, metavar="GOAL",
                     help="goal: a case (bundled name or file; its IK is solved) or a state file")
-    pl.add_argument("--out", help="output folder (default out/<from>-to-<to>/)")
-    pl.add_argument("--dt", type=_positive_float, default=0.1,
-                    help="trajectory sample period in seconds (default 0.1)")
+    pl.add_argument("--out", help="output folder (default out/<from>-to-<to>/; a plan.json "
+                                  "start is named after that plan's goal)")
+    pl.add_argument("--dt", type=_real(bounds.DT_MIN_S, bounds.DT_MAX_S), default=0.1,
+                    help=f"trajectory sample period in seconds, {bounds.DT_MIN_S:g} .. "
+                         f"{bounds.DT_MAX_S:g} (default 0.1); a plan has at most "
+                         f"{bounds.MAX_SAMPLES} samples")
     pl.add_argument("--ik-select", choices=("nearest", "best"), default="nearest",
                     help="nearest (default): among equally accurate IK solutions the one nearest "
                          "the start; best: the IK's own solution")
@@ -253,7 +357,15 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--trajectory", choices=("nonstop", "rest-to-rest"), default="nonstop",
                     help="nonstop (default): pass waypoints without stopping when that timed motion "
                          "is certified collision-free; rest-to-rest: stop at every waypoint")
-    _add_ik_options(pl, chain_default="the one the files name")
+    from .planning.safety import DEFAULT_CLEARANCE_MARGIN_M  # no solver imported
+
+    _add_ik_options(pl, chain_default="the one the files name",
+                    margin_default_m=DEFAULT_CLEARANCE_MARGIN_M,
+                    margin_why="what a 0.1 deg joint error moves a module 2.9 m out; kept by the "
+                               "IK, the nearest solution, the path and the certified motion")
+    pl.add_argument("--strict", action="store_true",
+                    help="when the goal (or a start case) can be met only as a best compromise: "
+                         "exit 1 and write nothing, instead of planning to the compromise")
     pl.add_argument("--no-animation", dest="animation", action="store_false",
                     help="skip animation.gif (animation.mp4 with ffmpeg), the film of the motion: "
                          "drawing it takes about as long as planning (benchmarks/animation_time.py)")
@@ -268,17 +380,20 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--cases", default="case1,case2,case3",
                        help="comma-separated cases (default case1,case2,case3)")
     bench.add_argument("--algorithms", default="all",
-                       help="comma-separated methods or groups: paper (SHCP and the 15 compared "
+                       help="comma-separated methods (the names of ik --help: pso is LIW-PSO, "
+                            "cma is CMA-ES, ...) or groups: paper (SHCP and the 15 compared "
                             "algorithms), gradient (ipopt and every <algorithm>+ipopt), all "
                             "(default)")
-    bench.add_argument("--runs", type=_positive_int, default=10,
-                       help="seeded runs per case and algorithm (default 10)")
+    bench.add_argument("--runs", type=_count(bounds.MAX_RUNS), default=10,
+                       help=f"seeded runs per case and algorithm (default 10, at most "
+                            f"{bounds.MAX_RUNS})")
     bench.add_argument("--first-seed", type=_seed, default=0, help="seed of the first run")
-    bench.add_argument("--iterations", type=_positive_int, default=1000,
-                       help="iterations per run (default 1000, as in the paper)")
-    bench.add_argument("--evaluations", type=_positive_int, default=None,
+    bench.add_argument("--iterations", type=_count(bounds.MAX_ITERATIONS), default=1000,
+                       help=f"iterations per run (default 1000, as in the paper; at most "
+                            f"{bounds.MAX_ITERATIONS})")
+    bench.add_argument("--evaluations", type=_count(bounds.MAX_EVALUATIONS), default=None,
                        help="instead: the same number of fitness evaluations for every run")
-    bench.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1,
+    bench.add_argument("--jobs", type=_count(bounds.MAX_JOBS), default=os.cpu_count() or 1,
                        help="worker processes (default: the machine's CPU count)")
     bench.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="run on a Dask distributed cluster: its scheduler's address "
@@ -312,7 +427,7 @@ def _configure_logging(args: argparse.Namespace) -> None:
 
 
 def _one_line(text: str) -> str:
-    return " ".join(str(text).split())
+    return " ".join(printable(text).split())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -324,18 +439,18 @@ def main(argv: list[str] | None = None) -> int:
         try:
             code = args.run(args)
         except InputError as err:
-            _flush_warnings(caught, args)
+            _flush_warnings(caught, args, failed=True)
             print(f"smsrs-plan: error: {_one_line(err)}", file=sys.stderr)
             return EXIT_INPUT
         except OutputError as err:
-            _flush_warnings(caught, args)
+            _flush_warnings(caught, args, failed=True)
             print(f"smsrs-plan: cannot write output: {_one_line(err)}", file=sys.stderr)
             return EXIT_OUTPUT
         except KeyboardInterrupt:
             print("smsrs-plan: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
         except Exception as err:  # a bug, not the user's input: say so in one line
-            _flush_warnings(caught, args)
+            _flush_warnings(caught, args, failed=True)
             if args.verbose:
                 traceback.print_exc()
             hint = "" if args.verbose else " (run with --verbose for the traceback)"
@@ -346,8 +461,10 @@ def main(argv: list[str] | None = None) -> int:
     return code
 
 
-def _flush_warnings(caught: list, args: argparse.Namespace) -> None:
-    if args.quiet:
+def _flush_warnings(caught: list, args: argparse.Namespace, *, failed: bool = False) -> None:
+    """Print the gathered warnings once each; after an error only with --verbose (the error is
+    the one line a failed run prints)."""
+    if args.quiet or (failed and not args.verbose):
         return
     seen = set()
     for w in caught:

@@ -133,14 +133,15 @@ def _ompl():
 
 def find_detour(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *,
                 clearance_m: float = 1e-3, planner: str = "RRTConnect", time_limit_s: float | None = None,
-                simplify: bool = True, seed: int = 0) -> DetourResult:
+                simplify: bool = True, seed: int = 0, clearance_margin_m: float = 0.0) -> DetourResult:
     """A certified collision-free piecewise straight path from ``q_start_rad`` to ``q_goal_rad`` (rad).
 
     ``planner``: one of :data:`PLANNERS` (OMPL geometric planners); ``time_limit_s``: OMPL's
     planning time (default :data:`DETOUR_TIME_S`); ``simplify``: OMPL's ``PathSimplifier``
     (``simplifyMax``: vertex reduction and shortcuts; its edges go through the same certified
     motion check), then :func:`straighten_joints`. ``clearance_m``: the margin every edge keeps
-    (m); an end closer than that lowers it to a quarter of the end's own clearance.
+    (m) beyond ``clearance_margin_m`` (the plan's margin, which the final check certifies); an end
+    closer than that lowers it to a quarter of the end's own gap beyond the margin.
     """
     if planner not in PLANNERS:
         raise ValueError(f"planner must be one of {PLANNERS}, not {planner!r}")
@@ -152,8 +153,9 @@ def find_detour(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *
     n = chain.n_joints
     q0, q1 = np.asarray(q_start_rad, float), np.asarray(q_goal_rad, float)
     ends = clearance(np.vstack([q0, q1]))
-    if ends.min() > 0:  # an end closer than clearance_m (a contact task) keeps a quarter of its gap
-        clearance_m = min(float(clearance_m), float(ends.min()) / 4)
+    margin = float(clearance_margin_m)
+    gap = float(ends.min()) - margin
+    clearance_m = margin + (min(float(clearance_m), gap / 4) if gap > 0 else float(clearance_m))
 
     space = ob.RealVectorStateSpace(n)
     bounds = ob.RealVectorBounds(n)
@@ -208,7 +210,7 @@ def find_detour(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *
             W = straighten_joints(clearance, W, clearance_m=clearance_m)
             t_simplify = time.perf_counter() - t1
     t2 = time.perf_counter()
-    check = check_path(chain, W) if solved else None
+    check = check_path(chain, W, clearance_margin_m=margin) if solved else None
     t_check = time.perf_counter() - t2
     success = solved and check.certified
     timing = {"plan": t_plan, "simplify": t_simplify, "check": t_check,

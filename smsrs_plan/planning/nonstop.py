@@ -102,7 +102,8 @@ def _within_position_limits(trajs: list[Trajectory], chain: Chain, tol_rad: floa
 
 
 def plan_nonstop_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: float = 0.1,
-                            scales: tuple[float, ...] = SCALES) -> TrajectoryResult:
+                            scales: tuple[float, ...] = SCALES,
+                            clearance_margin_m: float = 0.0) -> TrajectoryResult:
     """The shortest certified non-stop trajectory through ``waypoints_rad`` (see module docstring).
 
     Returns a :class:`~smsrs_plan.planning.trajectory.TrajectoryResult` with, besides its usual
@@ -142,7 +143,8 @@ def plan_nonstop_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: fl
             continue
         starts = np.r_[0.0, np.cumsum(durations)[:-1]]
         at = _state_at(trajs, starts, durations)
-        check: MotionCheck = check_timed(chain, lambda t: at(t)[:2], total, dt_s=dt_s)
+        check: MotionCheck = check_timed(chain, lambda t: at(t)[:2], total, dt_s=dt_s,
+                                         clearance_margin_m=clearance_margin_m)
         entry["certified"] = check.certified
         entry["why"] = check.message
         if check.certified:

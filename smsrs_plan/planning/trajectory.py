@@ -16,7 +16,9 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 from ..model import result as _result  # not "Result": ruckig has one
 
+from ..model import bounds
 from ..model.chain import Chain
+from ..model.files import InputError
 
 __all__ = ["TrajectoryResult", "segment", "jerk_at", "plan_trajectory"]
 
@@ -62,6 +64,8 @@ def segment(q0_rad: np.ndarray, q1_rad: np.ndarray, *, velocity_max_rad_s: np.nd
     result = Ruckig(n).calculate(inp, traj)
     if result not in (Result.Working, Result.Finished):
         raise RuntimeError(f"ruckig could not compute the segment: {result}")
+    if not np.isfinite(traj.duration):
+        raise RuntimeError(f"ruckig gave a segment of duration {traj.duration}")
     return traj
 
 
@@ -86,7 +90,8 @@ def jerk_at(traj: Trajectory, t_s: float) -> np.ndarray:
     return out
 
 
-def plan_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: float = 0.1) -> TrajectoryResult:
+def plan_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: float = 0.1,
+                    max_samples: int = bounds.MAX_SAMPLES) -> TrajectoryResult:
     """Rest-to-rest ruckig segments through ``waypoints_rad`` (K, n_joints), sampled every ``dt_s``.
 
     The limits are the chain's per-joint velocity, acceleration and jerk limits. The samples lie
@@ -94,6 +99,9 @@ def plan_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: float = 0.
     sample the last waypoint, at rest, exactly (ruckig reaches them to rounding; the end points
     are set to the waypoints' values). When the duration is not a whole number of periods the
     last sample lies up to one period after the end of the motion, still at rest there.
+
+    A trajectory that would need more than ``max_samples`` samples at ``dt_s`` raises InputError
+    (source ``--dt``) before any sample is made.
     """
     if not dt_s > 0:
         raise ValueError(f"dt_s must be positive, not {dt_s}")
@@ -104,6 +112,10 @@ def plan_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: float = 0.
     durations = np.array([tr.duration for tr in trajs])
     starts = np.r_[0.0, np.cumsum(durations)[:-1]] if trajs else np.zeros(0)
     total = float(durations.sum())
+    if total / dt_s + 2 > max_samples:
+        raise InputError("--dt", None, f"the motion lasts {total:.6g} s: sampled every {dt_s:g} s "
+                                       f"that is {total / dt_s + 1:.3g} samples, more than the "
+                                       f"maximum of {max_samples}; use a larger --dt (dt_s)")
     n_steps = int(np.ceil(total / dt_s - 1e-9))
     t = np.round(np.arange(n_steps + 1) * dt_s, 12)
     n = W.shape[1]
