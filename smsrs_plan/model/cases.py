@@ -18,7 +18,7 @@ import numpy as np
 from .chain import Chain, load_chain
 from .files import Fields, InputError, read_document, resolve_file
 
-__all__ = ["Target", "Case", "Pair", "load_case", "case_from_document", "make_case", "task_pairs",
+__all__ = ["Target", "Case", "Pair", "load_case", "case_from_document", "make_case", "task_pairs", "base_pose_from_document",
            "load_state", "state_from_document",
            "project_rotation", "ERROR_KINDS"]
 
@@ -206,7 +206,7 @@ def load_state(name_or_path: str | os.PathLike, chain: Chain) -> np.ndarray:
 def state_from_document(path: Path, doc: dict, chain: Chain) -> np.ndarray:
     """The joint angles (rad) of a state document already read from ``path`` (see :func:`load_state`)."""
     top = Fields(path, doc)
-    top.reject_unknown({"chain", "q_deg", "description", "name"})
+    top.reject_unknown({"chain", "q_deg", "description", "name", "base_T_inertial_m"})
     q_deg = top.array("q_deg", (chain.n_joints,))
     q = np.radians(q_deg)
     bad = np.flatnonzero(~chain.within_limits(q))
@@ -216,3 +216,18 @@ def state_from_document(path: Path, doc: dict, chain: Chain) -> np.ndarray:
                                  f"outside its limits {math.degrees(chain.q_min_rad[i]):g} .. "
                                  f"{math.degrees(chain.q_max_rad[i]):g} deg")
     return q
+
+
+def base_pose_from_document(path: Path, doc: dict) -> np.ndarray | None:
+    """The base's inertial pose a state document gives (``base_T_inertial_m``, 4x4, metres), or
+    None. Its rotation must be one (projected onto SO(3) like a case target's)."""
+    if "base_T_inertial_m" not in doc:
+        return None
+    f = Fields(path, doc)
+    T = f.array("base_T_inertial_m", (4, 4))
+    if not np.allclose(T[3], [0, 0, 0, 1], atol=1e-9):
+        raise f.error("base_T_inertial_m", f"bottom row must be 0 0 0 1, not {T[3].tolist()}")
+    R, _ = project_rotation(T[:3, :3], source=f.source, where="base_T_inertial_m")
+    T = T.copy()
+    T[:3, :3] = R
+    return T

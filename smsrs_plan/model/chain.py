@@ -19,7 +19,7 @@ import numpy as np
 
 from .files import Fields, read_document, resolve_file
 
-__all__ = ["Row", "Module", "Chain", "load_chain", "dh_transform"]
+__all__ = ["Row", "Module", "Chain", "load_chain", "dh_transform", "DEFAULT_MASS_KG", "cube_inertia_kg_m2"]
 
 _ROW_FIELDS = {"alpha_deg", "a_m", "d_m", "theta_offset_deg", "q_min_deg", "q_max_deg",
                "velocity_max_deg_s", "acceleration_max_deg_s2", "jerk_max_deg_s3",
@@ -46,14 +46,54 @@ class Row:
     jerk_max_rad_s3: float = math.nan
 
 
-@dataclass(frozen=True)
+DEFAULT_MASS_KG = 20.0  # a module's mass when the chain file gives none (the paper gives none)
+
+
+def cube_inertia_kg_m2(mass_kg: float, edge_m: float) -> np.ndarray:
+    """Inertia (kg m²) of a uniform solid cube about its centre, in its own axes: ``m·a²/6 · I``."""
+    return np.eye(3) * (mass_kg * edge_m ** 2 / 6.0)
+
+
+@dataclass(frozen=True, eq=False)
 class Module:
-    """A cube module: its side (``base``, ``a`` or ``b``), the link frame it sits at, its sphere."""
+    """A cube module: its side (``base``, ``a`` or ``b``), the link frame it sits at, its sphere,
+    and its mass properties.
+
+    ``mass_kg``; ``inertia_kg_m2`` (3x3, about the module's centre of mass, in the module frame);
+    ``com_offset_m`` (3,): the centre of mass in the module frame. Without them in the chain file
+    the module is a uniform solid cube of :data:`DEFAULT_MASS_KG` whose edge is the one of its
+    bounding sphere (``2·radius/√3``), centre of mass at the frame origin. The joint assemblies
+    between modules carry no mass of their own.
+    """
 
     name: str
     side: str
     link: int
     radius_m: float
+    mass_kg: float = DEFAULT_MASS_KG
+    inertia_kg_m2: np.ndarray | None = None
+    com_offset_m: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.inertia_kg_m2 is None:
+            edge = 2 * self.radius_m / math.sqrt(3)
+            object.__setattr__(self, "inertia_kg_m2", cube_inertia_kg_m2(self.mass_kg, edge))
+        if self.com_offset_m is None:
+            object.__setattr__(self, "com_offset_m", np.zeros(3))
+        for attr in ("inertia_kg_m2", "com_offset_m"):
+            arr = np.array(getattr(self, attr), dtype=float)
+            arr.setflags(write=False)
+            object.__setattr__(self, attr, arr)
+
+    def _key(self):
+        return (self.name, self.side, self.link, self.radius_m, self.mass_kg,
+                self.inertia_kg_m2.tobytes(), self.com_offset_m.tobytes())
+
+    def __eq__(self, other):
+        return isinstance(other, Module) and self._key() == other._key()
+
+    def __hash__(self):
+        return hash(self._key())
 
 
 @dataclass(frozen=True)
@@ -168,24 +208,54 @@ def _load_chain_file(path: str) -> Chain:
         rows[side] = tuple(_read_row(f) for f in top.tables(f"side_{side}"))
     modules = []
     for f in top.tables("modules"):
-        f.reject_unknown({"name", "side", "link", "radius_m"})
+        f.reject_unknown({"name", "side", "link", "radius_m", "mass_kg", "inertia_kg_m2",
+                          "com_offset_m"})
         mname = f.string("name")
         side = f.string("side", choices=("base", "a", "b"))
         link = f.integer("link", minimum=0)
         radius = f.number("radius_m", positive=True)
+        mass, inertia, com = _read_mass_properties(f, radius)
         if side == "base" and link != 0:
             raise f.error("link", "the base module sits at frame 0: link must be 0")
         if side != "base" and not 1 <= link <= len(rows[side]):
             raise f.error("link", f"side {side} has links 1..{len(rows[side])}, not {link}")
         if mname in (m.name for m in modules):
             raise f.error("name", f"module {mname!r} is listed twice")
-        modules.append(Module(mname, side, link, radius))
+        modules.append(Module(mname, side, link, radius, mass, inertia, com))
     if sum(m.side == "base" for m in modules) != 1:
         raise top.error("modules", "exactly one module must have side = \"base\"")
     chain = Chain(name, path, rows["a"], rows["b"], tuple(modules))
     if chain.n_joints == 0:
         raise top.error("side_a", "the chain has no joints")
     return chain
+
+
+def _read_mass_properties(f: Fields, radius_m: float):
+    """``mass_kg``, ``inertia_kg_m2`` (3x3 about the centre of mass, module frame), ``com_offset_m``.
+
+    Absent: the default uniform cube (see :class:`Module`). A given inertia must be symmetric,
+    positive definite and satisfy the triangle inequality of its principal moments
+    (``I1 + I2 ≥ I3``: a physical body's).
+    """
+    mass = f.number("mass_kg", DEFAULT_MASS_KG, positive=True)
+    if f.has("inertia_kg_m2"):
+        inertia = f.array("inertia_kg_m2", (3, 3))
+        scale = float(np.abs(inertia).max()) or 1.0
+        if np.abs(inertia - inertia.T).max() > 1e-9 * scale:
+            raise f.error("inertia_kg_m2", "must be symmetric")
+        principal = np.linalg.eigvalsh((inertia + inertia.T) / 2)
+        if principal[0] <= 0:
+            raise f.error("inertia_kg_m2", f"must be positive definite (principal moments "
+                                           f"{', '.join(f'{v:.6g}' for v in principal)} kg m^2)")
+        if principal[0] + principal[1] < principal[2] * (1 - 1e-9):
+            raise f.error("inertia_kg_m2", f"violates the triangle inequality: principal moments "
+                                           f"{principal[0]:.6g} + {principal[1]:.6g} < "
+                                           f"{principal[2]:.6g} kg m^2, no body has them")
+        inertia = (inertia + inertia.T) / 2
+    else:
+        inertia = cube_inertia_kg_m2(mass, 2 * radius_m / math.sqrt(3))
+    com = f.array("com_offset_m", (3,)) if f.has("com_offset_m") else np.zeros(3)
+    return mass, inertia, com
 
 
 def _cos_sin(angle_rad: float) -> tuple[float, float]:

@@ -1,0 +1,150 @@
+"""Free-floating physics of the chain: mass properties, centre of mass, the momentum map.
+
+No external force or torque acts on the satellite, and it starts at rest, so its linear momentum
+P and its angular momentum L stay zero while the joints move. With the base twist written in the
+base frame Σ_b (``v_b``: velocity of the base frame's origin, ``ω_b``: angular velocity, both
+components in Σ_b) and ``ρ_i(q)`` the centre of mass of module i in Σ_b, ``r_i = ρ_i − ρ_c`` its
+offset from the system's centre of mass ``ρ_c = Σ m_i ρ_i / M``:
+
+- P = 0 keeps the centre of mass still in Σ_I:   ``v_b + ω_b × ρ_c + J_c q̇ = 0``,
+  ``J_c = ∂ρ_c/∂q``;
+- L = 0 about the centre of mass:   ``I_sys(q) ω_b + H(q) q̇ = 0``, with the composite inertia
+  ``I_sys = Σ (R_i I_i R_iᵀ − m_i [r_i]×²)`` and ``H = Σ (m_i [r_i]× J_i + R_i I_i R_iᵀ J_ω,i)``
+  (``J_i = ∂ρ_i/∂q``, ``J_ω,i`` the angular-velocity Jacobian of module i, all in Σ_b).
+
+So ``ω_b = −I_sys⁻¹ H q̇ = A_ω(q) q̇`` and ``v_b = −ω_b × ρ_c − J_c q̇ = A_v(q) q̇``: the base
+twist is linear in q̇ (the momentum map; with a module's own Jacobian it gives the generalized
+Jacobian of Umetani and Yoshida, :func:`generalized_jacobian`). Because it is linear in q̇ with
+no dependence on time, the base's rotation depends only on the geometric joint path, not on the
+speed along it. ``H q̇`` alone is the angular momentum the modules carry when the base is held
+still in attitude (``ω_b = 0``): what reaction wheels would have to absorb instead.
+
+Every expression is built from the symbols of :func:`smsrs_plan.model.kinematics.kinematics`
+(the one symbolic chain). SI units: kg, m, kg m², rad, s; vectors in Σ_b unless said otherwise.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .chain import Chain
+from .kinematics import kinematics
+
+__all__ = ["Dynamics", "dynamics", "mass_properties", "generalized_jacobian", "skew"]
+
+
+def skew(v) -> ca.SX:
+    """``[v]×``: the 3x3 matrix with ``[v]× w = v × w``."""
+    return ca.vertcat(ca.horzcat(0, -v[2], v[1]), ca.horzcat(v[2], 0, -v[0]),
+                      ca.horzcat(-v[1], v[0], 0))
+
+
+def mass_properties(chain: Chain) -> list[dict]:
+    """``[{module, mass_kg, inertia_kg_m2, com_offset_m}]`` as the physics uses them (module frames)."""
+    return [{"module": m.name, "mass_kg": float(m.mass_kg),
+             "inertia_kg_m2": np.asarray(m.inertia_kg_m2).tolist(),
+             "com_offset_m": np.asarray(m.com_offset_m).tolist()} for m in chain.modules]
+
+
+@dataclass(frozen=True, eq=False)
+class Dynamics:
+    """The free-floating model of a chain (:func:`dynamics`), CasADi expressions in ``kin.q``.
+
+    - ``total_mass_kg``; ``com`` (3, SX): the centre of mass in Σ_b (m); ``com_jacobian`` (3 x n)
+    - ``body_com`` (per module, 3 SX) and ``body_inertia`` (per module, 3x3 SX in Σ_b, about its
+      centre of mass); ``body_jacobian`` / ``body_angular_jacobian`` (per module, 3 x n)
+    - ``system_inertia`` (3x3 SX, kg m², about the centre of mass, Σ_b); ``coupling`` H (3 x n)
+    - ``A_omega`` (3 x n), ``A_v`` (3 x n): the momentum map, base twist = A(q) q̇ (rad/s, m/s)
+    - ``map_function``: ``q_rad`` → (A_omega, A_v, com_m) numerically
+    """
+
+    kin: object
+    total_mass_kg: float
+    com: ca.SX
+    com_jacobian: ca.SX
+    body_com: tuple
+    body_inertia: tuple
+    body_jacobian: tuple
+    body_angular_jacobian: tuple
+    system_inertia: ca.SX
+    coupling: ca.SX
+    A_omega: ca.SX
+    A_v: ca.SX
+
+    @functools.cached_property
+    def map_function(self) -> ca.Function:
+        """``q_rad`` → ``A_omega`` (3 x n, rad per rad), ``A_v`` (3 x n, m per rad), ``com_m`` (3)."""
+        return ca.Function("momentum_map", [self.kin.q], [self.A_omega, self.A_v, self.com],
+                           ["q_rad"], ["A_omega", "A_v", "com_m"])
+
+    @functools.cached_property
+    def omega_function(self) -> ca.Function:
+        """``q_rad`` → ``A_omega`` (3 x n): the base angular velocity per joint rate, Σ_b."""
+        return ca.Function("omega_map", [self.kin.q], [self.A_omega], ["q_rad"], ["A_omega"])
+
+    @functools.cached_property
+    def hold_function(self) -> ca.Function:
+        """``q_rad`` → ``H`` (3 x n): angular momentum (N m s, Σ_b) per joint rate with the base held still."""
+        return ca.Function("hold_momentum", [self.kin.q], [self.coupling], ["q_rad"], ["H"])
+
+
+def _angular_jacobian(R: ca.SX, q: ca.SX) -> ca.SX:
+    """3 x n: column k is vee(∂R/∂q_k · Rᵀ), the angular velocity per unit q̇_k (frame of R's parent)."""
+    cols = []
+    for k in range(q.numel()):
+        W = ca.jacobian(ca.vec(R), q[k])
+        W = ca.reshape(W, 3, 3) @ R.T
+        cols.append(ca.vertcat(W[2, 1] - W[1, 2], W[0, 2] - W[2, 0], W[1, 0] - W[0, 1]) / 2)
+    return ca.horzcat(*cols)
+
+
+@functools.lru_cache(maxsize=32)
+def dynamics(chain: Chain) -> Dynamics:
+    """The free-floating model of ``chain`` (cached: one construction per chain per process)."""
+    kin = kinematics(chain)
+    q = kin.q
+    masses = [float(m.mass_kg) for m in chain.modules]
+    M = float(sum(masses))
+    rho, inertia, Jv, Jw = [], [], [], []
+    for T, m in zip(kin.frames, chain.modules):
+        R = T[:3, :3]
+        p = T[:3, 3] + R @ ca.DM(np.asarray(m.com_offset_m, float))
+        rho.append(p)
+        inertia.append(R @ ca.DM(np.asarray(m.inertia_kg_m2, float)) @ R.T)
+        Jv.append(ca.jacobian(p, q))
+        Jw.append(_angular_jacobian(R, q))
+    com = sum((mi * p for mi, p in zip(masses, rho)), ca.SX.zeros(3)) / M
+    Jc = ca.jacobian(com, q)
+    I_sys = ca.SX.zeros(3, 3)
+    H = ca.SX.zeros(3, q.numel())
+    for mi, p, Ii, Jvi, Jwi in zip(masses, rho, inertia, Jv, Jw):
+        r = skew(p - com)
+        I_sys = I_sys + Ii - mi * (r @ r)
+        H = H + mi * (r @ Jvi) + Ii @ Jwi
+    A_omega = -ca.solve(I_sys, H)
+    A_v = skew(com) @ A_omega - Jc  # v_b = −ω_b × ρ_c − J_c q̇ = ρ_c × ω_b − J_c q̇
+    return Dynamics(kin, M, com, Jc, tuple(rho), tuple(inertia), tuple(Jv), tuple(Jw), I_sys, H,
+                    A_omega, A_v)
+
+
+def generalized_jacobian(chain: Chain, module: str) -> ca.Function:
+    """Umetani and Yoshida's generalized Jacobian of a module: ``q_rad`` → 6 x n matrix J* with
+    ``[v; ω] = J* q̇`` the velocity of the module's frame origin and its angular velocity, both in
+    the base frame's current axes, for a free-floating satellite of zero momentum (Σ_b-fixed
+    Jacobian plus the base's motion through the momentum map)."""
+    dyn = dynamics(chain)
+    kin = dyn.kin
+    i = chain.module_index(module)
+    T = kin.frames[i]
+    p = T[:3, 3]
+    Jp = ca.jacobian(p, kin.q)
+    Jw = _angular_jacobian(T[:3, :3], kin.q)
+    # base motion: v = v_b + ω_b × p (+ Jp q̇), ω = ω_b (+ Jw q̇)
+    Jv_star = Jp + dyn.A_v - skew(p) @ dyn.A_omega
+    Jw_star = Jw + dyn.A_omega
+    return ca.Function(f"generalized_jacobian_{module}", [kin.q], [ca.vertcat(Jv_star, Jw_star)],
+                       ["q_rad"], ["J_star"])
