@@ -89,7 +89,8 @@ def _plan(args: argparse.Namespace) -> int:
         raise InputError(out, None, "--out exists and is not a folder")
     try:
         res = plan(args.from_, args.to, chain=args.chain, ik_select=args.ik_select, seed=args.seed,
-                   method=args.method, iterations=args.iterations, dt_s=args.dt)
+                   method=args.method, iterations=args.iterations, dt_s=args.dt,
+                   base_attitude=args.base_attitude)
     except PlanningError as err:
         print(f"smsrs-plan: no plan: {err}", file=sys.stderr)
         return EXIT_NO_PLAN
@@ -221,6 +222,11 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--ik-select", choices=("nearest", "best"), default="nearest",
                     help="nearest (default): among equally accurate IK solutions the one nearest "
                          "the start; best: the IK's own solution")
+    pl.add_argument("--base-attitude", choices=("free", "keep", "target"), default="free",
+                    help="free (default): the base turns as the joints move, and plan reports "
+                         "where it ends in the inertial frame; keep: choose the path so the base "
+                         "ends at its start attitude; target: at the inertial attitude the goal "
+                         "case implies (within 0.01 deg; else exit 3)")
     _add_ik_options(pl, chain_default="the one the files name")
     pl.add_argument("--json", action="store_true", help="print plan.json's content on stdout too")
     pl.set_defaults(run=_plan)

@@ -1,7 +1,9 @@
-"""The plan's pictures: configuration.png (start and goal in 3D) and trajectory.png (angles, clearance).
+"""The plan's pictures: configuration.png (start and goal in 3D) and trajectory.png (angles,
+clearance, base attitude).
 
 matplotlib's object API with the Agg canvas (no pyplot, no display, no global backend change).
-Poses are drawn in the base frame Σ_b, metres; angles in degrees, clearance in millimetres.
+Poses are drawn in the inertial frame Σ_I, metres, with the base where the free-floating motion
+puts it (:mod:`smsrs_plan.planning.free_floating`); angles in degrees, clearance in millimetres.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+from scipy.spatial.transform import Rotation
 
 from ..model.chain import Chain
 from ..model.kinematics import module_poses
@@ -25,7 +28,7 @@ __all__ = ["configuration_figure", "trajectory_figure", "png_bytes", "CONFIGURAT
 
 DPI = 100
 CONFIGURATION_SIZE_PX = (1600, 800)  # width, height
-TRAJECTORY_SIZE_PX = (1400, 1000)
+TRAJECTORY_SIZE_PX = (1400, 1200)
 _SIDE_COLOUR = {"base": "0.45", "a": "tab:blue", "b": "tab:orange"}
 _AXIS_COLOUR = ("tab:red", "tab:green", "tab:blue")
 
@@ -79,32 +82,37 @@ def _draw_configuration(ax, chain: Chain, T: np.ndarray, title: str, task_module
     ax.set_title(title, fontsize=13)
 
 
-def _targets_in_base(res: PlanResult, T_goal: np.ndarray) -> dict[str, np.ndarray]:
-    """Target poses placed in Σ_b: the innermost task module's target on its achieved pose.
+def _targets_inertial(res: PlanResult, T_goal: np.ndarray) -> dict[str, np.ndarray]:
+    """The task's target poses where the case puts them, in Σ_I.
 
-    Only relative poses count (the satellite floats free), so the targets are drawn as the
-    task sees them: relative to the first task module along the chain. An attitude task asks
+    The goal configuration is drawn where the free-floating motion really leaves it, so a
+    target the motion does not meet in Σ_I (the task only fixes relative poses; with
+    ``--base-attitude free`` the base may end turned) shows as an offset. An attitude task asks
     nothing of the positions: its target frames are drawn at the achieved module centres.
     """
     case = res.goal.case
     chain = res.chain
-    targets = {t.module: t.T_inertial for t in case.targets}
-    anchor = min(targets, key=lambda n: chain.chain_order(chain.module(n)))
-    T_anchor = T_goal[chain.module_index(anchor)] @ np.linalg.inv(targets[anchor])
-    placed = {name: T_anchor @ T for name, T in targets.items()}
+    placed = {t.module: np.array(t.T_inertial, float) for t in case.targets}
     if case.error == "attitude":
         for name, T in placed.items():
             T[:3, 3] = T_goal[chain.module_index(name)][:3, 3]
     return placed
 
 
+def _placed(R: np.ndarray, p_m: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, p_m
+    return T
+
+
 def configuration_figure(res: PlanResult) -> Figure:
     """Start (left) and goal (right) in 3D: modules as cubes with their attitude, the chain as a
     line, task targets as dashed frames (x red, y green, z blue) next to the achieved frames."""
     chain = res.chain
-    T_start = module_poses(chain, res.q_start_rad)
-    T_goal = module_poses(chain, res.q_goal_rad)
-    targets = _targets_in_base(res, T_goal) if res.goal.kind == "case" else {}
+    ff = res.free_floating
+    T_start = _placed(ff.R_start, ff.p_start_m) @ module_poses(chain, res.q_start_rad)
+    T_goal = _placed(ff.R_final, ff.p_final_m) @ module_poses(chain, res.q_goal_rad)
+    targets = _targets_inertial(res, T_goal) if res.goal.kind == "case" else {}
     fig = Figure(figsize=(CONFIGURATION_SIZE_PX[0] / DPI, CONFIGURATION_SIZE_PX[1] / DPI))
     start_title = f"start: {res.start.name} ({res.start.kind})"
     goal_title = f"goal: {res.goal.name} ({'IK, ' + res.ik_select if res.ik else 'state'})"
@@ -127,7 +135,7 @@ def configuration_figure(res: PlanResult) -> Figure:
         half = (pts.max(axis=0) - pts.min(axis=0)).max() / 2 + 0.6
         for axis, c in zip("xyz", centre):
             getattr(ax, f"set_{axis}lim")(c - half, c + half)
-            getattr(ax, f"set_{axis}label")(f"{axis} (m, base frame)")
+            getattr(ax, f"set_{axis}label")(f"{axis} (m, inertial frame)")
         ax.set_box_aspect((1, 1, 1))
         ax.view_init(elev=22, azim=-60)
     handles = [Patch(facecolor=_SIDE_COLOUR[s], alpha=0.5, edgecolor="0.15", label=lab)
@@ -137,19 +145,22 @@ def configuration_figure(res: PlanResult) -> Figure:
         handles += [Line2D([], [], color=_AXIS_COLOUR[k], lw=2, label=f"task module frame {a}-axis")
                     for k, a in enumerate("xyz")]
         handles += [Line2D([], [], color="0.3", lw=1.5, ls="--",
-                           label="task target frame (dashed; on the achieved one when met)")]
+                           label="task target frame, inertial (dashed; on the achieved one when met)")]
     fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=10, frameon=False)
+    turn = math.degrees(Rotation.from_matrix(ff.R_start.T @ ff.R_final).magnitude())
     fig.suptitle(f"{res.start.name} -> {res.goal.name}: total joint motion "
-                 f"{np.degrees(np.abs(res.joint_motion_rad)).sum():.1f} deg", fontsize=14)
+                 f"{np.degrees(np.abs(res.joint_motion_rad)).sum():.1f} deg; inertial frame, "
+                 f"base turned {turn:.2f} deg (--base-attitude {res.base_attitude})", fontsize=14)
     fig.subplots_adjust(left=0.0, right=1.0, bottom=0.1, top=0.9, wspace=0.02)
     return fig
 
 
 def trajectory_figure(res: PlanResult) -> Figure:
-    """Joint angles of side a and side b vs time, and the smallest pair clearance vs time."""
+    """Joint angles of side a and side b vs time, the smallest pair clearance vs time, and the
+    base's attitude change in Σ_I vs time (free-floating)."""
     tr, chain = res.trajectory, res.chain
     fig = Figure(figsize=(TRAJECTORY_SIZE_PX[0] / DPI, TRAJECTORY_SIZE_PX[1] / DPI))
-    axes = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [2, 2, 1.4]})
+    axes = fig.subplots(4, 1, sharex=True, gridspec_kw={"height_ratios": [2, 2, 1.4, 1.4]})
     q_deg = np.degrees(tr.q_rad)
     names = chain.joint_names
     for ax, side in zip(axes[:2], ("a", "b")):
@@ -168,6 +179,17 @@ def trajectory_figure(res: PlanResult) -> Figure:
     ax.axhline(res.check.clearance_lower_bound_m * 1e3, color="tab:green", ls=":", lw=1.5,
                label="certified lower\nbound (motion)")
     ax.set_ylabel("clearance (mm)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=9, frameon=False)
+    ax = axes[3]
+    ff = res.free_floating
+    ax.plot(tr.t_s, ff.poses.attitude_change_deg, color="tab:brown", lw=2,
+            label="base attitude change\nfrom the start")
+    if ff.R_goal is not None:
+        err = [math.degrees(Rotation.from_matrix(ff.R_goal.T @ R).magnitude()) for R in ff.poses.R]
+        ax.plot(tr.t_s, err, color="tab:cyan", lw=1.5, ls="--",
+                label=f"angle to the goal\nattitude ({res.base_attitude})")
+    ax.set_ylabel("base attitude (deg)")
     ax.set_xlabel("time (s)")
     ax.grid(alpha=0.3)
     ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=9, frameon=False)

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..model.files import write_atomic
+from .free_floating import free_floating_document
 from .pipeline import PlanResult
 
 __all__ = ["trajectory_csv", "plan_document", "package_versions", "write_plan_files", "PLAN_FILES"]
@@ -30,13 +31,16 @@ _PACKAGES = ("smsrs-plan", "numpy", "scipy", "casadi", "cma", "ruckig", "matplot
 
 
 def trajectory_csv(res: PlanResult) -> str:
-    """``t_s``, then per joint ``<joint>_q_deg``, ``<joint>_qd_deg_s``, ``<joint>_qdd_deg_s2``."""
+    """``t_s``, then per joint ``<joint>_q_deg``, ``<joint>_qd_deg_s``, ``<joint>_qdd_deg_s2``,
+    then the base attitude in the inertial frame, ``base_qw,base_qx,base_qy,base_qz`` (unit
+    quaternion, Σ_b → Σ_I)."""
     tr = res.trajectory
     names = res.chain.joint_names
     header = ["t_s"] + [f"{j}_{col}" for j in names for col in ("q_deg", "qd_deg_s", "qdd_deg_s2")]
+    header += ["base_qw", "base_qx", "base_qy", "base_qz"]
     stacked = np.stack([np.degrees(tr.q_rad), np.degrees(tr.qd_rad_s), np.degrees(tr.qdd_rad_s2)],
                        axis=2).reshape(tr.t_s.size, -1)
-    table = np.column_stack([tr.t_s, stacked])
+    table = np.column_stack([tr.t_s, stacked, res.free_floating.poses.quaternion_wxyz])
     out = io.StringIO()
     out.write(",".join(header) + "\n")
     np.savetxt(out, table, delimiter=",", fmt="%.17g")
@@ -115,9 +119,27 @@ def plan_document(res: PlanResult) -> dict:
         "chain": {"name": chain.name, "source": chain.source},
         "seed": res.seed, "method": res.method, "iterations": res.iterations,
         "timing_s": res.timing_s,
+        "free_floating": _free_floating(res),
         "versions": package_versions(),
         "files": list(PLAN_FILES),
     }
+
+
+def _free_floating(res: PlanResult) -> dict:
+    ff = res.free_floating
+    geometry = ("rest-to-rest straight segments between the waypoints: the path the base-attitude "
+                "optimisation integrated" if res.base_attitude != "free" else
+                "the trajectory as generated (rest-to-rest straight segments between the waypoints)")
+    doc = free_floating_document(res.chain, ff, mode=res.base_attitude, goal_what=ff.goal_matches,
+                                 R_goal=ff.R_goal, path_geometry=geometry)
+    doc["path_joint_motion_deg"] = float(np.degrees(np.abs(np.diff(res.waypoints_rad, axis=0)).sum()))
+    if ff.attitude_path is not None:
+        ap = ff.attitude_path
+        doc["attitude_path"] = {"message": ap.message, "knots": ap.knots,
+                                "optimised_attitude_error_deg": ap.attitude_error_deg,
+                                "attempts": ap.attempts, "time_s": ap.time_s}
+        doc["free_reference"] = ff.free_reference
+    return doc
 
 
 def write_plan_files(out_dir: str | os.PathLike, files: dict[str, bytes | str]) -> Path:

@@ -23,12 +23,14 @@ from scipy.optimize import OptimizeResult
 
 from ..ik.nearest import nearest_solution
 from ..ik.solve import IKResult, default_compiled, result_at, solve_fitness
-from ..model.cases import case_from_document, state_from_document
+from ..model.cases import base_pose_from_document, case_from_document, state_from_document
 from ..model.chain import Chain, load_chain
 from ..model.files import Fields, InputError, read_document, resolve_file
 from ..model.fitness import Fitness, build_fitness
 from ..model.kinematics import kinematics, module_pairs, pair_clearances_m
 from .motion_check import MotionCheck, check_segment
+from .free_floating import (ATTITUDE_TOL_DEG, BASE_ATTITUDE_MODES, attitude_path,
+                            free_floating_report, rotation_angle_deg, target_attitude)
 from .pathopt import find_path
 from .trajectory import plan_trajectory
 
@@ -60,7 +62,13 @@ class PlanResult(OptimizeResult):
       clearance at each trajectory sample (m); ``sample_clearance_varying_m``: the same over
       the pairs whose distance the joints can change (neighbours keep theirs)
     - ``joint_motion_rad`` = q_goal − q_start; ``chain``; ``seed``; ``method``; ``iterations``;
-      ``timing_s`` (ik, path, trajectory, total)
+      ``timing_s`` (ik, path, trajectory, total; attitude with keep/target)
+    - ``base_attitude`` (free, keep, target); ``free_floating``: the base's motion in Σ_I along
+      the trajectory (:func:`~smsrs_plan.planning.free_floating.free_floating_report`), with
+      ``R_start``/``p_start_m`` (the start state's ``base_T_inertial_m``, else the identity),
+      ``R_goal`` and ``goal_matches`` (keep/target), ``attitude_path`` (keep/target: the
+      AttitudePathResult) and ``free_reference`` (keep/target: duration, joint path length and
+      base attitude change of the free motion, for comparison)
     """
 
     @property
@@ -142,26 +150,40 @@ def _solve(fitness: Fitness, **ik_options) -> IKResult:
 def plan(start: str | os.PathLike, goal: str | os.PathLike, *,
          chain: Chain | str | os.PathLike | None = None, ik_select: str = "nearest", seed: int = 0,
          method: str = "fast", iterations: int = 1000, dt_s: float = 0.1,
-         fitness_tol: float = 1e-9, knot_counts: tuple[int, ...] | None = None) -> PlanResult:
+         fitness_tol: float = 1e-9, knot_counts: tuple[int, ...] | None = None,
+         base_attitude: str = "free") -> PlanResult:
     """Plan the motion from ``start`` to ``goal`` (bundled names or files: states or cases).
 
     ``ik_select``: ``nearest`` (default) picks among equally accurate IK solutions of a goal case
     the one nearest the start (paper fitness at most ``fitness_tol`` worse); ``best`` keeps the
     IK's own. ``seed``, ``method``, ``iterations``: of :func:`~smsrs_plan.ik.solve.solve_ik` and the
     path optimisation. ``dt_s``: trajectory sample period (s). ``knot_counts``: of
-    :func:`~smsrs_plan.pathopt.find_path` (default its own).
+    :func:`~smsrs_plan.pathopt.find_path` (default its own). ``base_attitude``: ``free`` (the
+    joints move as planned, the base turns as the physics says, reported), ``keep`` (the path is
+    chosen so the base ends at its start attitude) or ``target`` (at the inertial attitude the
+    goal case implies, :func:`~smsrs_plan.planning.free_floating.target_attitude`); both within
+    :data:`~smsrs_plan.planning.free_floating.ATTITUDE_TOL_DEG` on the executed trajectory, or
+    PlanningError.
     """
     if ik_select not in IK_SELECT:
         raise ValueError(f"ik_select must be one of {IK_SELECT}, not {ik_select!r}")
+    if base_attitude not in BASE_ATTITUDE_MODES:
+        raise ValueError(f"base_attitude must be one of {BASE_ATTITUDE_MODES}, not {base_attitude!r}")
     t0 = time.perf_counter()
     s_kind, s_path, s_doc = resolve_endpoint(start, role="start")
     g_kind, g_path, g_doc = resolve_endpoint(goal, role="goal")
     chain = _chain_for(chain, [(s_path, s_doc), (g_path, g_doc)])
     ik_options = {"method": method, "seed": seed, "iterations": iterations}
 
+    if base_attitude == "target" and g_kind != "case":
+        raise InputError(g_path, None, "--base-attitude target needs a goal case (a task with "
+                                       "inertial targets), and this is a state file")
     start_ik = None
+    T_base0 = np.eye(4)
     if s_kind == "state":
         q_start, start_ep = _state_endpoint(start, s_path, s_doc, chain, "start")
+        T_given = base_pose_from_document(s_path, s_doc)
+        T_base0 = T_base0 if T_given is None else T_given
     else:
         s_case = case_from_document(s_path, s_doc, chain)
         start_ik = _solve(build_fitness(s_case, chain, compiled=default_compiled(method)),
@@ -203,6 +225,36 @@ def plan(start: str | os.PathLike, goal: str | os.PathLike, *,
 
     t2 = time.perf_counter()
     traj = plan_trajectory(waypoints, chain, dt_s=dt_s)
+    R0, p0 = T_base0[:3, :3], T_base0[:3, 3]
+    report = free_floating_report(chain, traj, R0=R0, p0_m=p0)
+    report.update(R_start=R0, p_start_m=p0, R_goal=None, goal_matches=None, attitude_path=None,
+                  free_reference=None)
+    t_att = 0.0
+    if base_attitude != "free":
+        t_a = time.perf_counter()
+        if base_attitude == "keep":
+            R_goal, matches = R0, "the base's attitude at the start"
+        else:
+            R_goal, matches = target_attitude(chain, goal_ep.case, q_goal)
+        ap = attitude_path(chain, q_start, q_goal, R_start=R0, R_goal=R_goal, seed=seed)
+        if not ap.success:
+            raise PlanningError(f"--base-attitude {base_attitude}: {ap.message}")
+        free_ref = {"duration_s": float(traj.duration_s),
+                    "path_joint_motion_deg": float(np.degrees(np.abs(np.diff(waypoints, axis=0)).sum())),
+                    "base_attitude_change_deg": rotation_angle_deg(R0.T @ report.R_final),
+                    "goal_attitude_error_deg": rotation_angle_deg(R_goal.T @ report.R_final)}
+        waypoints, check = ap.waypoints_rad, ap.check
+        traj = plan_trajectory(waypoints, chain, dt_s=dt_s)
+        report = free_floating_report(chain, traj, R0=R0, p0_m=p0)
+        err = rotation_angle_deg(R_goal.T @ report.R_final)
+        if err > ATTITUDE_TOL_DEG:
+            raise PlanningError(f"--base-attitude {base_attitude}: the executed trajectory ends "
+                                f"{err:.3g} deg from the goal attitude (tolerance "
+                                f"{ATTITUDE_TOL_DEG:g} deg; the optimised path ends "
+                                f"{ap.attitude_error_deg:.2g} deg from it)")
+        report.update(R_start=R0, p_start_m=p0, R_goal=R_goal, goal_matches=matches,
+                      attitude_path=ap, free_reference=free_ref)
+        t_att = time.perf_counter() - t_a
     C = pair_clearances_m(chain, traj.q_rad)
     varying = kinematics(chain).moving
     sample_clearance = C.min(axis=1)
@@ -215,8 +267,9 @@ def plan(start: str | os.PathLike, goal: str | os.PathLike, *,
         waypoints_rad=waypoints, trajectory=traj, check=check, sample_clearance_m=sample_clearance,
         sample_clearance_varying_m=sample_clearance_varying,
         joint_motion_rad=q_goal - q_start, chain=chain, seed=seed, method=method,
-        iterations=iterations, fitness_tol=fitness_tol,
-        timing_s={"ik": t_ik, "path": t_path, "trajectory": t_traj,
+        iterations=iterations, fitness_tol=fitness_tol, base_attitude=base_attitude,
+        free_floating=report,
+        timing_s={"ik": t_ik, "path": t_path, "trajectory": t_traj - t_att, "attitude": t_att,
                   "total": time.perf_counter() - t0})
 
 
@@ -256,10 +309,38 @@ def describe_plan(res: PlanResult) -> str:
     tr = res.trajectory
     segs = len(res.waypoints_rad) - 1
     how = "straight segment" if res.direct else f"{segs} straight segments (path optimisation)"
+    if res.base_attitude != "free":
+        how = f"{segs} straight segments, rest to rest (base-attitude path)"
     lines.append(f"trajectory: {tr.duration_s:.2f} s, {how}, {tr.t_s.size} samples every {tr.dt_s:g} s")
     c = res.check
     lines.append(f"clearance over the motion: min {c.min_clearance_m * 1e3:.3f} mm "
                  f"({c.worst_pair[0]}-{c.worst_pair[1]}), certified >= "
                  f"{c.clearance_lower_bound_m * 1e3:.3f} mm: "
                  f"{'collision-free' if c.certified else 'NOT certified'}")
+    lines += _describe_free_floating(res)
     return "\n".join(lines)
+
+
+def _describe_free_floating(res: PlanResult) -> list[str]:
+    ff = res.free_floating
+    R0, Rf = ff.R_start, ff.R_final
+    lines = [f"free-floating base ({res.base_attitude}; inertial frame, the base starts at "
+             f"{'the identity' if np.allclose(R0, np.eye(3)) else 'the start state attitude'}): "
+             f"turns {rotation_angle_deg(R0.T @ Rf):.3f} deg, moves "
+             f"{np.linalg.norm(ff.p_final_m - ff.p_start_m) * 1e3:.1f} mm; peak rate "
+             f"{math.degrees(ff.base_rate_rad_s.max()):.2f} deg/s; holding it still instead "
+             f"takes up to {ff.hold_momentum_N_m_s.max():.2f} N m s"]
+    if ff.R_goal is not None:
+        err = rotation_angle_deg(ff.R_goal.T @ Rf)
+        fr = ff.free_reference
+        path_deg = float(np.degrees(np.abs(np.diff(res.waypoints_rad, axis=0)).sum()))
+        lines.append(f"  goal attitude ({ff.goal_matches}): reached within {err:.2g} deg "
+                     f"(tolerance {ATTITUDE_TOL_DEG:g} deg; the free motion would end "
+                     f"{fr['goal_attitude_error_deg']:.2f} deg from it)")
+        lines.append(f"  path: {len(res.waypoints_rad) - 2} knot(s), joint path "
+                     f"{path_deg:.1f} deg, {res.trajectory.duration_s:.1f} s (free: "
+                     f"{fr['path_joint_motion_deg']:.1f} deg, {fr['duration_s']:.1f} s)")
+    lines.append(f"  integration check: final attitude error estimate "
+                 f"{ff.integration_error_deg:.1e} deg, centre-of-mass drift "
+                 f"{ff.poses.com_drift_m * 1e3:.2g} mm")
+    return lines

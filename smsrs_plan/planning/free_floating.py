@@ -1,0 +1,491 @@
+"""Free-floating reconfiguration: where the base goes when the joints move, and paths that put it
+where the task wants it.
+
+The satellite floats free with zero momentum, so the base turns and moves as the joints do
+(:mod:`smsrs_plan.model.dynamics`: base twist = A(q) q̇). Because A does not depend on time, the
+base's pose depends only on the geometric joint path.
+
+- :func:`base_poses`: integrate the base pose in the inertial frame Σ_I along a joint path
+  given as samples (the polyline through them, or, with the trajectory's joint rates, the cubic
+  Hermite curve through them): per step, the rotation is the exponential of the rotation vector
+  ``A_ω(q_mid) Δq`` (midpoint rule, second order), and the position follows
+  ``ṙ_b = R_b A_v(q) q̇`` the same way. The centre of mass, which the physics
+  keeps still, is computed from the result as a check (``com_drift_m``).
+- :func:`free_floating_report`: that, along the samples of the trajectory actually produced,
+  with the base rate, the angular momentum a held base would have to absorb, and an estimate of
+  the integration error (the same integration on every second sample; the error falls at
+  least by 4 when the step halves, so the error of the full one is at most about a third of
+  the difference).
+- :func:`target_attitude`: the inertial base attitude a case implies at a goal configuration.
+- :func:`attitude_path`: the joint path (knots between start and goal, straight segments between
+  them) that ends with the base at a given inertial attitude: CasADi/IPOPT, under the joint
+  limits and the certified collision constraints of :mod:`smsrs_plan.planning.pathopt`.
+
+Rotations are 3x3 matrices mapping Σ_b components to Σ_I; quaternions are (w, x, y, z).
+Radians, metres, seconds, kg; degrees only in the report fields that say so.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+
+import casadi as ca
+import numpy as np
+from scipy.optimize import OptimizeResult
+from scipy.spatial.transform import Rotation
+
+from ..model.chain import Chain
+from ..model.dynamics import dynamics, mass_properties
+from ..model.kinematics import kinematics, module_poses
+from .motion_check import check_path
+
+__all__ = ["BasePoses", "base_poses", "free_floating_report", "target_attitude", "attitude_path",
+           "AttitudePathResult", "rotation_angle_deg", "quaternions_wxyz", "BASE_ATTITUDE_MODES",
+           "ATTITUDE_TOL_DEG", "ATTITUDE_KNOT_COUNTS"]
+
+BASE_ATTITUDE_MODES = ("free", "keep", "target")
+ATTITUDE_TOL_DEG = 0.01          # what keep/target must meet at the end of the executed motion
+ATTITUDE_KNOT_COUNTS = (3, 6)  # interior knots tried in turn
+_RK4_STEPS = 2                   # RK4 steps per straight segment inside the optimisation
+_FINE_STEP_RAD = math.radians(0.25)  # largest joint step of the accurate integration (check)
+_CORRECTIONS = 4                 # defect corrections of the optimisation's integration
+
+ATTITUDE_IPOPT_OPTIONS = {
+    "tol": 1e-6,
+    "constr_viol_tol": 1e-11,
+    "acceptable_tol": 1e-4,
+    "acceptable_constr_viol_tol": 1e-10,
+    "acceptable_iter": 5,
+    "max_iter": 300,
+    "print_level": 0,
+    "sb": "yes",
+    "hessian_approximation": "limited-memory",
+    "mu_strategy": "adaptive",
+}
+
+
+def rotation_angle_deg(R: np.ndarray) -> float:
+    """The rotation angle of a 3x3 rotation matrix, degrees (0 .. 180)."""
+    R = np.asarray(R, float)
+    c = (np.trace(R) - 1) / 2
+    s = np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / 2
+    return math.degrees(math.atan2(s, c))  # accurate at small angles too (unlike acos)
+
+
+def quaternions_wxyz(R: np.ndarray) -> np.ndarray:
+    """(N, 4) unit quaternions (w, x, y, z) of (N, 3, 3) rotations, w ≥ 0 at the first and
+    continuous in sign along the sequence."""
+    xyzw = Rotation.from_matrix(np.asarray(R, float).reshape(-1, 3, 3)).as_quat()
+    wxyz = np.column_stack([xyzw[:, 3], xyzw[:, :3]])
+    if wxyz[0, 0] < 0:
+        wxyz[0] = -wxyz[0]
+    for k in range(1, len(wxyz)):
+        if wxyz[k] @ wxyz[k - 1] < 0:
+            wxyz[k] = -wxyz[k]
+    return wxyz
+
+
+class BasePoses(OptimizeResult):
+    """Base poses along a joint path (:func:`base_poses`).
+
+    - ``R`` (N, 3, 3): base attitude in Σ_I at each sample; ``p_m`` (N, 3): base origin in Σ_I
+    - ``quaternion_wxyz`` (N, 4); ``attitude_change_deg`` (N,): rotation angle of ``R_0ᵀ R_k``
+    - ``com_m`` (N, 3): the system centre of mass in Σ_I from those poses; ``com_drift_m``:
+      its largest distance from the start (the physics keeps it still: a check)
+    """
+
+
+def _step_maps(chain: Chain, Q: np.ndarray):
+    """A_ω, A_v at the midpoints of the sample polyline, and ρ_c at the samples (numeric)."""
+    dyn = dynamics(chain)
+    mids = (Q[1:] + Q[:-1]) / 2
+    f = dyn.map_function
+    n, N = chain.n_joints, len(Q)
+    if N > 1:
+        Aw, Av, _ = f.map(N - 1)(mids.T)
+        Aw = np.array(Aw).reshape(3, N - 1, n).transpose(1, 0, 2)
+        Av = np.array(Av).reshape(3, N - 1, n).transpose(1, 0, 2)
+    else:
+        Aw = Av = np.zeros((0, 3, n))
+    _, _, com = f.map(N)(Q.T)
+    return Aw, Av, np.array(com).T
+
+
+def _hermite_refine(Q: np.ndarray, V: np.ndarray, t: np.ndarray, m: int) -> np.ndarray:
+    """``m`` points per sample interval on the cubic Hermite curve through (q, q̇) at the samples."""
+    h = np.diff(t)[:, None, None]
+    tau = (np.arange(m) / m)[None, :, None]
+    h00, h10 = 2 * tau ** 3 - 3 * tau ** 2 + 1, tau ** 3 - 2 * tau ** 2 + tau
+    h01, h11 = -2 * tau ** 3 + 3 * tau ** 2, tau ** 3 - tau ** 2
+    P = (h00 * Q[:-1, None] + h10 * h * V[:-1, None] + h01 * Q[1:, None] + h11 * h * V[1:, None])
+    return np.vstack([P.reshape(-1, Q.shape[1]), Q[-1:]])
+
+
+def _integrate(chain: Chain, Q: np.ndarray, R: np.ndarray, p: np.ndarray):
+    Aw, Av, com_b = _step_maps(chain, Q)
+    dQ = np.diff(Q, axis=0)
+    w = np.einsum("kij,kj->ki", Aw, dQ)          # rotation vector of each step (Σ_b)
+    dv = np.einsum("kij,kj->ki", Av, dQ)         # displacement of the base origin (Σ_b)
+    Rs = np.empty((len(Q), 3, 3))
+    ps = np.empty((len(Q), 3))
+    Rs[0], ps[0] = R, p
+    if len(w):
+        step = Rotation.from_rotvec(w).as_matrix()
+        half = Rotation.from_rotvec(w / 2).as_matrix()
+        for k in range(len(w)):
+            ps[k + 1] = ps[k] + (Rs[k] @ half[k]) @ dv[k]
+            Rs[k + 1] = Rs[k] @ step[k]
+    return Rs, ps, com_b
+
+
+def base_poses(chain: Chain, Q_rad: np.ndarray, *, qd_rad_s: np.ndarray | None = None,
+               t_s: np.ndarray | None = None, substeps: int = 4, R0: np.ndarray | None = None,
+               p0_m: np.ndarray | None = None) -> BasePoses:
+    """Base poses in Σ_I along the joint path through the samples ``Q_rad`` (N, n_joints), rad.
+
+    Without ``qd_rad_s``/``t_s`` the path is the polyline through the samples (exact for a
+    path of straight segments sampled at its corners). With the joint rates (rad/s) and sample
+    times (s) of a trajectory, the path between two samples is the cubic Hermite curve through
+    them, followed in ``substeps`` integration steps (a trajectory's path is then followed to
+    third order even where it turns between samples). ``R0`` (3x3, Σ_b → Σ_I) and ``p0_m``
+    (3, m): the base pose at the first sample (default the identity, the origin). The satellite
+    starts at rest with zero momentum; only the geometric path counts, not the speed along it.
+    Poses are returned at the given samples.
+    """
+    Q = np.atleast_2d(np.asarray(Q_rad, float))
+    if Q.shape[1] != chain.n_joints:
+        raise ValueError(f"Q_rad must have {chain.n_joints} columns, not {Q.shape[1]}")
+    R = np.eye(3) if R0 is None else np.asarray(R0, float)
+    p = np.zeros(3) if p0_m is None else np.asarray(p0_m, float)
+    m = 1
+    if qd_rad_s is not None and t_s is not None and len(Q) > 1:
+        m = max(1, int(substeps))
+        Qf = _hermite_refine(Q, np.asarray(qd_rad_s, float), np.asarray(t_s, float), m)
+    else:
+        Qf = Q
+    Rs, ps, com_b = _integrate(chain, Qf, R, p)
+    Rs, ps, com_b = Rs[::m], ps[::m], com_b[::m]
+    com = ps + np.einsum("kij,kj->ki", Rs, com_b)
+    change = np.array([rotation_angle_deg(R.T @ Rk) for Rk in Rs])
+    return BasePoses(R=Rs, p_m=ps, quaternion_wxyz=quaternions_wxyz(Rs),
+                     attitude_change_deg=change, com_m=com,
+                     com_drift_m=float(np.linalg.norm(com - com[0], axis=1).max()))
+
+
+def free_floating_report(chain: Chain, trajectory, *, R0: np.ndarray | None = None,
+                         p0_m: np.ndarray | None = None, substeps: int = 4) -> OptimizeResult:
+    """The free-floating motion along the samples of ``trajectory`` (a TrajectoryResult).
+
+    Returns ``poses`` (:class:`BasePoses` at the samples), ``base_rate_rad_s`` (N,): |ω_b|,
+    ``hold_momentum_N_m_s`` (N,): |H(q) q̇|, the angular momentum the modules would carry with
+    the base held still in attitude (what the attitude control would absorb), and
+    ``integration_error_deg``: the estimated error of the final attitude (see the module
+    docstring), with ``R_final``, ``p_final_m``.
+    """
+    Q, V = np.asarray(trajectory.q_rad, float), np.asarray(trajectory.qd_rad_s, float)
+    t = np.asarray(trajectory.t_s, float)
+    poses = base_poses(chain, Q, qd_rad_s=V, t_s=t, substeps=substeps, R0=R0, p0_m=p0_m)
+    dyn = dynamics(chain)
+    n, N = chain.n_joints, len(Q)
+    Aw = np.array(dyn.omega_function.map(N)(Q.T)).reshape(3, N, n).transpose(1, 0, 2)
+    H = np.array(dyn.hold_function.map(N)(Q.T)).reshape(3, N, n).transpose(1, 0, 2)
+    rate = np.linalg.norm(np.einsum("kij,kj->ki", Aw, V), axis=1)
+    hold = np.linalg.norm(np.einsum("kij,kj->ki", H, V), axis=1)
+    if N >= 3:  # the same integration on every second sample (ending on the last)
+        idx = np.r_[np.arange(0, N - 1, 2), N - 1]
+        coarse = base_poses(chain, Q[idx], qd_rad_s=V[idx], t_s=t[idx], substeps=substeps,
+                            R0=R0, p0_m=p0_m)
+        err = rotation_angle_deg(coarse.R[-1].T @ poses.R[-1]) / 3
+    else:
+        err = 0.0
+    return OptimizeResult(poses=poses, base_rate_rad_s=rate, hold_momentum_N_m_s=hold,
+                          integration_error_deg=float(err), R_final=poses.R[-1],
+                          p_final_m=poses.p_m[-1])
+
+
+def target_attitude(chain: Chain, case, q_goal_rad: np.ndarray) -> tuple[np.ndarray, str]:
+    """The inertial base attitude (3x3) a case implies at the goal configuration, and what it matches.
+
+    A case that has a target for the base module: that target's rotation. Otherwise the rotation
+    R that best puts the task modules on their inertial targets given their poses in Σ_b at the
+    goal (a least-squares fit, Kabsch/SVD): for a ``pose`` or ``attitude`` task,
+    ``min Σ_g ‖R ^bR_g − ^IR_g‖_F²`` over the task modules' attitudes; for a ``position`` task,
+    the directions of the task modules' positions from their centroid. The base's position is
+    not a choice (the centre of mass stays where it is), so positions are not matched.
+    """
+    targets = {t.module: np.asarray(t.T_inertial, float) for t in case.targets}
+    base = next(m.name for m in chain.modules if m.side == "base")
+    if base in targets:
+        return targets[base][:3, :3].copy(), f"the case's inertial target for the base ({base})"
+    T = module_poses(chain, q_goal_rad)
+    names = sorted(targets)
+    if case.error == "position":
+        A = np.array([T[chain.module_index(g)][:3, 3] for g in names])
+        B = np.array([targets[g][:3, 3] for g in names])
+        A, B = A - A.mean(axis=0), B - B.mean(axis=0)
+        what = ("the directions of the task modules' positions (" + ", ".join(names)
+                + ") from their centroid, least squares")
+    else:
+        A = np.vstack([T[chain.module_index(g)][:3, :3].T for g in names])   # rows: axes in Σ_b
+        B = np.vstack([targets[g][:3, :3].T for g in names])                 # the same in Σ_I
+        what = ("the inertial attitudes of the task modules (" + ", ".join(names)
+                + "), least squares over their rotation matrices")
+    U, _, Vt = np.linalg.svd(B.T @ A)   # R maps Σ_b to Σ_I: min Σ ‖R a − b‖² (Kabsch)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    return U @ D @ Vt, what
+
+
+# ---- the path optimisation ------------------------------------------------------------------
+
+def _quat_mul_pure(qv, w):
+    """``q ⊗ (0, w)`` for a quaternion (w, x, y, z) and a 3-vector (CasADi)."""
+    a, b, c, d = qv[0], qv[1], qv[2], qv[3]
+    return ca.vertcat(-b * w[0] - c * w[1] - d * w[2],
+                      a * w[0] + c * w[2] - d * w[1],
+                      a * w[1] + d * w[0] - b * w[2],
+                      a * w[2] + b * w[1] - c * w[0])
+
+
+@functools.lru_cache(maxsize=8)
+def _segment_function(chain: Chain, steps: int) -> ca.Function:
+    """(quat0, qa, qb) → quat1: the base attitude after the straight segment qa → qb (RK4)."""
+    omega = dynamics(chain).omega_function
+    n = chain.n_joints
+    quat = ca.MX.sym("quat", 4)
+    qa, qb = ca.MX.sym("qa", n), ca.MX.sym("qb", n)
+    dq = qb - qa
+    h = 1.0 / steps
+
+    def rate(x, s):
+        return 0.5 * _quat_mul_pure(x, omega(qa + s * dq) @ dq)
+
+    x = quat
+    for k in range(steps):
+        s = k * h
+        k1 = rate(x, s)
+        k2 = rate(x + h / 2 * k1, s + h / 2)
+        k3 = rate(x + h / 2 * k2, s + h / 2)
+        k4 = rate(x + h * k3, s + h)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x = x / ca.norm_2(x)
+    return ca.Function("attitude_segment", [quat, qa, qb], [x])
+
+
+@functools.lru_cache(maxsize=16)
+def _attitude_problem(chain: Chain, n_knots: int, margin_m: float, steps: int, points: int,
+                      options: tuple):
+    n = chain.n_joints
+    kin = kinematics(chain)
+    clear = ca.Function("clearance", [kin.q], [kin.clearance_moving])
+    seg = _segment_function(chain, steps)
+    Q = ca.MX.sym("Q", n, n_knots)
+    p = ca.MX.sym("p", 2 * n + 8)               # q0, q1, start quaternion, goal quaternion
+    q0, q1, quat0, quat_goal = p[:n], p[n:2 * n], p[2 * n:2 * n + 4], p[2 * n + 4:]
+    nodes = ca.horzcat(q0, Q, q1)
+    x = quat0
+    for k in range(n_knots + 1):
+        x = seg(x, nodes[:, k], nodes[:, k + 1])
+    # the vector part of conj(goal) ⊗ final: zero when the attitudes agree (scalar part > 0)
+    g0, v0 = quat_goal[0], quat_goal[1:]
+    f0, vf = x[0], x[1:]
+    err_vec = g0 * vf - f0 * v0 - ca.cross(v0, vf)
+    err_scalar = g0 * f0 + ca.dot(v0, vf)
+    # certified clearance: every segment cut into `points` straight pieces; along a piece the
+    # clearance of a pair cannot fall below (c_a + c_b − L·|Δq_piece|)/2 (motion_check's bound),
+    # with W_k ≥ |ΔQ_k| per joint, so the optimised path is collision-free by construction
+    W = ca.MX.sym("W", n, n_knots + 1)
+    L = ca.DM(kin.lipschitz[kin.moving])
+    s = np.linspace(0.0, 1.0, points + 1)
+    dQ = nodes[:, 1:] - nodes[:, :-1]
+    g_clear = []
+    for k in range(n_knots + 1):
+        P = nodes[:, k] + dQ[:, k] @ ca.DM(s).T
+        C = clear.map(points + 1)(P)                            # (pairs, points + 1)
+        g_clear.append(ca.vec(C[:, :-1] + C[:, 1:] - (L @ W[:, k]) / points))
+    g_clear = ca.vertcat(*g_clear)
+    g_abs = ca.vertcat(ca.vec(W - dQ), ca.vec(W + dQ))
+    xv = ca.vertcat(ca.vec(Q), ca.vec(W))
+    nlp = {"x": xv, "p": p, "f": ca.sumsqr(dQ),
+           "g": ca.vertcat(err_vec, err_scalar, g_abs, g_clear)}
+    solver = ca.nlpsol("attitude_path", "ipopt", nlp, {"ipopt": dict(options), "print_time": False})
+    final = ca.Function("final_attitude", [xv, p], [x])
+    lbg = np.r_[np.zeros(3), 0.0, np.zeros(g_abs.numel()), np.full(g_clear.numel(), 2 * margin_m)]
+    ubg = np.r_[np.zeros(3), np.inf, np.full(g_abs.numel() + g_clear.numel(), np.inf)]
+    lbx = np.r_[np.tile(chain.q_min_rad, n_knots), np.zeros(n * (n_knots + 1))]
+    ubx = np.r_[np.tile(chain.q_max_rad, n_knots), np.full(n * (n_knots + 1), np.inf)]
+    return solver, final, lbx, ubx, lbg, ubg
+
+
+class AttitudePathResult(OptimizeResult):
+    """``success``; ``waypoints_rad`` (K, n_joints): start, knots, goal; straight segments between
+    them, certified collision-free (``check``); ``attitude_error_deg``: the optimisation's own
+    final attitude error (RK4 along the segments); ``knots``; ``attempts`` (per attempt: knots,
+    initial guess, IPOPT status, attitude error, certified); ``time_s``; ``message``."""
+
+
+def _guesses(chain, q0, q1, n_knots, rng, n_random):
+    s = np.linspace(0, 1, n_knots + 2)[1:-1, None]
+    straight = q0 + s * (q1 - q0)
+    out = [("straight", straight)]
+    lo, hi = chain.q_min_rad, chain.q_max_rad
+    for r in range(n_random):
+        via = lo + (hi - lo) * rng.random(lo.size)
+        bump = 0.5 * np.sin(np.pi * s)
+        out.append((f"bent {r + 1}", np.clip(straight + bump * (via - (q0 + q1) / 2), lo, hi)))
+    return out
+
+
+def _quat(R: np.ndarray) -> np.ndarray:
+    return quaternions_wxyz(np.asarray(R, float)[None])[0]
+
+
+def _attitude_error_deg(quat_goal: np.ndarray, quat: np.ndarray) -> float:
+    c = abs(float(quat_goal @ quat)) / (np.linalg.norm(quat_goal) * np.linalg.norm(quat))
+    return math.degrees(2 * math.acos(min(1.0, c)))
+
+
+def _slerp_goals(R_from: np.ndarray, R_to: np.ndarray, max_step_deg: float) -> list[np.ndarray]:
+    """Attitudes from ``R_from`` (excluded) to ``R_to`` (included) at most ``max_step_deg`` apart."""
+    rel = Rotation.from_matrix(R_from.T @ R_to).as_rotvec()
+    m = max(1, math.ceil(math.degrees(np.linalg.norm(rel)) / max_step_deg))
+    return [R_from @ Rotation.from_rotvec(rel * (k / m)).as_matrix() for k in range(1, m + 1)]
+
+
+def attitude_path(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *,
+                  R_start: np.ndarray, R_goal: np.ndarray, margin_m: float = 1e-3,
+                  knot_counts: tuple[int, ...] | None = None, n_random: int = 1, seed: int = 0,
+                  tol_deg: float = ATTITUDE_TOL_DEG, steps: int = _RK4_STEPS,
+                  continuation_deg: float = 30.0, clearance_points: int = 16,
+                  ipopt_options: dict | None = None) -> AttitudePathResult:
+    """Joint-space knots from ``q_start_rad`` to ``q_goal_rad`` (rad) so that, along the straight
+    segments between them, the base turns from ``R_start`` to ``R_goal`` (Σ_b → Σ_I).
+
+    IPOPT minimises ``Σ_k ‖Q_{k+1} − Q_k‖²`` (a short path) subject to: the base attitude at the
+    end, integrated along the segments (RK4, ``steps`` per segment, quaternions), equal to
+    ``R_goal``; joint limits at the knots; the certified collision constraints of
+    :func:`~smsrs_plan.planning.pathopt.find_path` on each segment cut into ``clearance_points``
+    straight pieces (every piece keeps ``margin_m`` by the Lipschitz bound of the motion check). The end configuration is
+    ``q_goal_rad`` itself, so it still solves the task. The goal is approached by continuation:
+    from the attitude the straight line gives, in steps of at most ``continuation_deg``, each
+    solve warm-started from the last. The answer must then pass the certified motion check
+    (:func:`~smsrs_plan.planning.motion_check.check_path`) of the whole path. Knot counts
+    (default :data:`ATTITUDE_KNOT_COUNTS`) are tried in turn, each from the straight line and
+    ``n_random`` bent lines (seeded); the first certified answer within ``tol_deg / 10`` wins.
+    The optimisation's own integration is coarse (RK4, ``steps`` per segment); its answer is
+    integrated again with joint steps of at most 0.25 deg (:func:`base_poses`), and the goal
+    the optimisation aims at is corrected by the difference (up to 4 times, warm-started),
+    so ``attitude_error_deg`` is the accurately integrated one.
+    """
+    t0 = time.perf_counter()
+    q0, q1 = np.asarray(q_start_rad, float), np.asarray(q_goal_rad, float)
+    knot_counts = ATTITUDE_KNOT_COUNTS if knot_counts is None else tuple(knot_counts)
+    options = tuple(sorted({**ATTITUDE_IPOPT_OPTIONS, **(ipopt_options or {})}.items()))
+    rng = np.random.default_rng([seed, 9])
+    quat0, quat_goal = _quat(R_start), _quat(R_goal)
+    attempts = []
+    n = q0.size
+    for n_knots in knot_counts:
+        solver, final, lbx, ubx, lbg, ubg = _attitude_problem(
+            chain, n_knots, float(margin_m), int(steps), int(clearance_points), options)
+        for name, guess in _guesses(chain, q0, q1, n_knots, rng, n_random):
+            nodes0 = np.vstack([q0, guess, q1])
+            x = np.r_[guess.ravel(), (np.abs(np.diff(nodes0, axis=0)) + 1e-3).ravel()]
+            p_here = np.r_[q0, q1, quat0, quat0]
+            R_here = _rotation_of(np.array(final(x, p_here)).ravel())
+            status, iters = "not run", 0
+            for R_step in _slerp_goals(R_here, np.asarray(R_goal, float), continuation_deg):
+                p = np.r_[q0, q1, quat0, _quat(R_step)]
+                sol = solver(x0=x, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+                stats = solver.stats()
+                status, iters = stats.get("return_status", "?"), iters + stats.get("iter_count", 0)
+                x = np.clip(np.array(sol["x"]).ravel(), lbx, ubx)
+                if not stats.get("success", False):
+                    break
+            # defect correction: the optimisation integrates coarsely (RK4, `steps` per
+            # segment); integrate its path accurately, and aim the optimisation at the goal
+            # rotated by the difference, until the accurate end attitude meets the goal
+            R_aim = np.asarray(R_goal, float)
+            err = math.inf
+            for _ in range(_CORRECTIONS + 1):
+                W = np.vstack([q0, x[:n_knots * n].reshape(n_knots, n), q1])
+                R_opt = _rotation_of(np.array(final(x, np.r_[q0, q1, quat0, _quat(R_aim)])).ravel())
+                R_true = _accurate_end(chain, W, R_start)
+                err = rotation_angle_deg(np.asarray(R_goal, float).T @ R_true)
+                if err <= tol_deg / 10 or not status.startswith("Solve"):
+                    break
+                # R_true ≈ R_opt · E with E = R_optᵀ R_true: aim at R_goal · Eᵀ
+                R_aim = np.asarray(R_goal, float) @ R_true.T @ R_opt
+                sol = solver(x0=x, p=np.r_[q0, q1, quat0, _quat(R_aim)], lbx=lbx, ubx=ubx,
+                             lbg=lbg, ubg=ubg)
+                stats = solver.stats()
+                status, iters = stats.get("return_status", "?"), iters + stats.get("iter_count", 0)
+                x = np.clip(np.array(sol["x"]).ravel(), lbx, ubx)
+            W = np.vstack([q0, x[:n_knots * n].reshape(n_knots, n), q1])
+            check = check_path(chain, W) if err <= tol_deg / 10 else None
+            certified = bool(check is not None and check.certified)
+            attempts.append({"knots": n_knots, "initial_guess": name, "status": status,
+                             "ipopt_iterations": iters, "attitude_error_deg": err,
+                             "certified": certified,
+                             "check": None if check is None else check.message})
+            if certified:
+                return AttitudePathResult(
+                    success=True, waypoints_rad=W, check=check, attitude_error_deg=err,
+                    knots=n_knots, attempts=attempts, time_s=time.perf_counter() - t0,
+                    message=f"path through {n_knots} knot(s) ends with the base within "
+                            f"{err:.2g} deg of the goal attitude (optimisation), certified "
+                            "collision-free")
+    best = min((a["attitude_error_deg"] for a in attempts), default=math.nan)
+    return AttitudePathResult(
+        success=False, waypoints_rad=None, check=None, attitude_error_deg=best, knots=0,
+        attempts=attempts, time_s=time.perf_counter() - t0,
+        message=f"no certified collision-free path ends with the base within {tol_deg / 10:g} deg "
+                f"of the goal attitude ({len(attempts)} optimisations, knot counts "
+                f"{list(knot_counts)}; smallest attitude error {best:.3g} deg)")
+
+
+def _accurate_end(chain: Chain, W: np.ndarray, R_start: np.ndarray) -> np.ndarray:
+    """End attitude along the straight segments through ``W``, joint steps ≤ _FINE_STEP_RAD."""
+    pts = [W[:1]]
+    for a, b in zip(W[:-1], W[1:]):
+        m = max(1, math.ceil(np.abs(b - a).max() / _FINE_STEP_RAD))
+        pts.append(a + np.outer(np.arange(1, m + 1) / m, b - a))
+    return base_poses(chain, np.vstack(pts), R0=R_start).R[-1]
+
+
+def _rotation_of(quat_wxyz: np.ndarray) -> np.ndarray:
+    w, x, y, z = quat_wxyz
+    return Rotation.from_quat([x, y, z, w]).as_matrix()
+
+
+def free_floating_document(chain: Chain, report, *, mode: str, goal_what: str | None,
+                           R_goal: np.ndarray | None, path_geometry: str) -> dict:
+    """The ``free_floating`` object of plan.json (degrees, metres, seconds, SI)."""
+    poses = report.poses
+    R0, Rf = poses.R[0], report.R_final
+    doc = {
+        "base_attitude": mode,
+        "mass_properties": mass_properties(chain),
+        "total_mass_kg": float(dynamics(chain).total_mass_kg),
+        "base_rotation_start": R0.tolist(),
+        "base_position_start_m": poses.p_m[0].tolist(),
+        "base_rotation_final": Rf.tolist(),
+        "base_quaternion_final_wxyz": poses.quaternion_wxyz[-1].tolist(),
+        "base_attitude_change_deg": rotation_angle_deg(R0.T @ Rf),
+        "base_position_final_m": report.p_final_m.tolist(),
+        "com_drift_m": poses.com_drift_m,
+        "peak_base_rate_deg_s": math.degrees(float(report.base_rate_rad_s.max())),
+        "hold_momentum_peak_N_m_s": float(report.hold_momentum_N_m_s.max()),
+        "integration": {"samples": int(len(poses.R)),
+                        "method": "midpoint exponential map, 4 steps per sample interval along the cubic Hermite curve through the trajectory samples (q, qd)",
+                        "final_attitude_error_estimate_deg": report.integration_error_deg},
+        "path_geometry": path_geometry,
+        "frames": "rotations map base-frame components to the inertial frame; positions in the "
+                  "inertial frame, metres",
+    }
+    if R_goal is not None:
+        doc["goal_attitude"] = {"rotation": np.asarray(R_goal).tolist(), "matches": goal_what,
+                                "final_error_deg": rotation_angle_deg(np.asarray(R_goal).T @ Rf),
+                                "tolerance_deg": ATTITUDE_TOL_DEG}
+    return doc
