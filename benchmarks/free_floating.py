@@ -88,6 +88,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--cases", default="case1,case2,case3")
     parser.add_argument("--json")
+    parser.add_argument("--only-pairs", default=None,
+                        help="run only these random pairs, e.g. 11-20 (and no case unless "
+                             "--cases is given too); the pairs are the same states either way")
     args = parser.parse_args()
     chain = load_chain("smsrs9")
     print(describe_machine(), flush=True)
@@ -96,9 +99,15 @@ def main() -> None:
           "deg, s, s, s)", flush=True)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        jobs = [(f"current->{c}", "current", c) for c in args.cases.split(",") if c]
+        cases = args.cases if args.only_pairs is None or "--cases" in sys.argv else ""
+        jobs = [(f"current->{c}", "current", c) for c in cases.split(",") if c]
         states = random_states(chain, 2 * args.pairs, args.seed)
-        for k in range(args.pairs):
+        if args.only_pairs:
+            lo, hi = (int(v) for v in args.only_pairs.split("-"))
+            which = range(lo - 1, hi)
+        else:
+            which = range(args.pairs)
+        for k in which:
             jobs.append((f"random {k + 1}", write_state(Path(tmp), f"s{k}", states[2 * k]),
                          write_state(Path(tmp), f"g{k}", states[2 * k + 1])))
         for label, start, goal in jobs:

@@ -20,6 +20,7 @@ _EXPORTS = {
     "make_case": "model.cases", "module_poses": "model.kinematics", "InputError": "model.files",
     "solve_ik": "ik.solve", "IKResult": "ik.solve", "plan": "planning.pipeline",
     "PlanResult": "planning.pipeline", "PlanningError": "planning.pipeline",
+    "base_poses": "planning.free_floating",
 }
 __all__ = [*_EXPORTS, "__version__"]
 

@@ -52,15 +52,17 @@ def test_csv_columns_and_values(case1_run, chain):
     with open(out / "trajectory.csv", newline="") as fh:
         rows = list(csv.reader(fh))
     header, data = rows[0], np.array(rows[1:], dtype=float)
-    assert header[0] == "t_s" and len(header) == 1 + 3 * 24
+    assert header[0] == "t_s" and len(header) == 1 + 3 * 24 + 4
     assert header[1:4] == ["qa1_q_deg", "qa1_qd_deg_s", "qa1_qdd_deg_s2"]
-    assert header[-3:] == ["qb12_q_deg", "qb12_qd_deg_s", "qb12_qdd_deg_s2"]
+    assert header[-7:-4] == ["qb12_q_deg", "qb12_qd_deg_s", "qb12_qdd_deg_s2"]
+    assert header[-4:] == ["base_qw", "base_qx", "base_qy", "base_qz"]
+    np.testing.assert_allclose(np.linalg.norm(data[:, -4:], axis=1), 1.0, atol=1e-12)
     doc = json.loads((out / "plan.json").read_text())
-    q = data[:, 1::3]
+    q = data[:, 1:73:3]
     np.testing.assert_array_equal(q[0], doc["start"]["q_deg"])
     np.testing.assert_allclose(q[-1], doc["ik"]["q_deg"], rtol=0, atol=1e-12)
     assert data[-1, 0] == pytest.approx(doc["duration_s"])
-    assert np.all(np.abs(data[:, 2::3]) <= np.degrees(chain.velocity_max_rad_s) * (1 + 1e-9))
+    assert np.all(np.abs(data[:, 2:73:3]) <= np.degrees(chain.velocity_max_rad_s) * (1 + 1e-9))
 
 
 def test_plan_json_content(case1_run):
