@@ -358,6 +358,7 @@ def attitude_path(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray,
                   knot_counts: tuple[int, ...] | None = None, n_random: int = 1, seed: int = 0,
                   tol_deg: float = ATTITUDE_TOL_DEG, steps: int = _RK4_STEPS,
                   continuation_deg: float = 30.0, clearance_points: int = 16,
+                  clearance_margin_m: float = 0.0,
                   ipopt_options: dict | None = None) -> AttitudePathResult:
     """Joint-space knots from ``q_start_rad`` to ``q_goal_rad`` (rad) so that, along the straight
     segments between them, the base turns from ``R_start`` to ``R_goal`` (Σ_b → Σ_I).
@@ -376,7 +377,8 @@ def attitude_path(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray,
     The optimisation's own integration is coarse (RK4, ``steps`` per segment); its answer is
     integrated again with joint steps of at most 0.25 deg (:func:`base_poses`), and the goal
     the optimisation aims at is corrected by the difference (up to 4 times, warm-started),
-    so ``attitude_error_deg`` is the accurately integrated one.
+    so ``attitude_error_deg`` is the accurately integrated one. ``clearance_margin_m``: the
+    margin the final motion check asks of the moving pairs (``margin_m`` should be at least it).
     """
     t0 = time.perf_counter()
     q0, q1 = np.asarray(q_start_rad, float), np.asarray(q_goal_rad, float)
@@ -423,7 +425,8 @@ def attitude_path(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray,
                 status, iters = stats.get("return_status", "?"), iters + stats.get("iter_count", 0)
                 x = np.clip(np.array(sol["x"]).ravel(), lbx, ubx)
             W = np.vstack([q0, x[:n_knots * n].reshape(n_knots, n), q1])
-            check = check_path(chain, W) if err <= tol_deg / 10 else None
+            check = (check_path(chain, W, clearance_margin_m=clearance_margin_m)
+                     if err <= tol_deg / 10 else None)
             certified = bool(check is not None and check.certified)
             attempts.append({"knots": n_knots, "initial_guess": name, "status": status,
                              "ipopt_iterations": iters, "attitude_error_deg": err,

@@ -24,26 +24,36 @@ from ..model.files import write_atomic
 from .free_floating import free_floating_document
 from .pipeline import PlanResult
 
-__all__ = ["trajectory_csv", "plan_document", "package_versions", "write_plan_files", "PLAN_FILES"]
+__all__ = ["CSV_COLUMNS", "trajectory_csv", "plan_document", "package_versions", "write_plan_files", "PLAN_FILES"]
 
 PLAN_FILES = ("trajectory.csv", "configuration.png", "trajectory.png", "plan.json")  # plan.json last
 _PACKAGES = ("smsrs-plan", "numpy", "scipy", "casadi", "cma", "ruckig", "matplotlib")
 
 
+CSV_COLUMNS = (("q_deg", "q_rad"), ("qd_deg_s", "qd_rad_s"), ("qdd_deg_s2", "qdd_rad_s2"),
+               ("qddd_deg_s3", "qddd_rad_s3"))
+
+
 def trajectory_csv(res: PlanResult) -> str:
-    """``t_s``, then per joint ``<joint>_q_deg``, ``<joint>_qd_deg_s``, ``<joint>_qdd_deg_s2``,
+    """``t_s``, then per joint ``<joint>_q_deg``, ``_qd_deg_s``, ``_qdd_deg_s2``, ``_qddd_deg_s3``,
     then the base attitude in the inertial frame, ``base_qw,base_qx,base_qy,base_qz`` (unit
-    quaternion, Σ_b → Σ_I)."""
+    quaternion, Σ_b → Σ_I, free-floating motion).
+
+    One row per sample of the regular grid (``t_s = k·dt``; the last row is at rest on the goal,
+    up to one period after the motion ends). Numbers are written in Python's shortest form that
+    reads back to the same double (``0.1``, not ``0.10000000000000001``).
+    """
     tr = res.trajectory
     names = res.chain.joint_names
-    header = ["t_s"] + [f"{j}_{col}" for j in names for col in ("q_deg", "qd_deg_s", "qdd_deg_s2")]
+    header = ["t_s"] + [f"{j}_{col}" for j in names for col, _ in CSV_COLUMNS]
     header += ["base_qw", "base_qx", "base_qy", "base_qz"]
-    stacked = np.stack([np.degrees(tr.q_rad), np.degrees(tr.qd_rad_s), np.degrees(tr.qdd_rad_s2)],
+    stacked = np.stack([np.degrees(tr[attr]) for _, attr in CSV_COLUMNS],
                        axis=2).reshape(tr.t_s.size, -1)
     table = np.column_stack([tr.t_s, stacked, res.free_floating.poses.quaternion_wxyz])
     out = io.StringIO()
     out.write(",".join(header) + "\n")
-    np.savetxt(out, table, delimiter=",", fmt="%.17g")
+    for row in table.tolist():
+        out.write(",".join(map(repr, row)) + "\n")
     return out.getvalue()
 
 
@@ -106,9 +116,12 @@ def plan_document(res: PlanResult) -> dict:
         "direct_segment_check": res.direct_check.message,
         "path_optimisation": path,
         "collision_free_certified": c.certified,
+        # clearances of the module pairs that move relative to each other (kinematics.moving)
         "min_clearance_m": c.min_clearance_m,
         "clearance_lower_bound_m": c.clearance_lower_bound_m,
         "closest_pair": c.worst_pair,
+        "clearance_margin_m": res.clearance_margin_m,
+        "goal_reached": res.ik.reached if res.ik is not None else True,
         "motion_check": {"message": c.message, "checks": c.n_checks},
         "limits": {
             "q_min_deg": _deg(chain.q_min_rad), "q_max_deg": _deg(chain.q_max_rad),
@@ -117,6 +130,16 @@ def plan_document(res: PlanResult) -> dict:
             "jerk_max_deg_s3": _deg(chain.jerk_max_rad_s3),
         },
         "chain": {"name": chain.name, "source": chain.source},
+        "units_and_frames": {
+            "angles": "degrees; joint-vector order of joint_names (side a from the base outward, "
+                      "then side b)",
+            "ik.pairs": "errors of the pose of module `to` relative to module `from`: position "
+                        "error (m) of the relative position expressed in the frame of `from`, "
+                        "attitude error (deg) of the relative rotation",
+            "poses": "module poses and clearances in the base module's frame",
+            "trajectory.csv": "t_s (s) on a regular grid of dt_s, then per joint q_deg, qd_deg_s, "
+                              "qdd_deg_s2, qddd_deg_s3; the last row is at rest on the goal",
+        },
         "seed": res.seed, "method": res.method, "iterations": res.iterations,
         "timing_s": res.timing_s,
         "free_floating": _free_floating(res),
