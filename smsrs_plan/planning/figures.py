@@ -17,6 +17,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+from scipy.spatial.transform import Rotation
 
 from ..model.chain import Chain
 from ..model.kinematics import module_poses
@@ -28,7 +29,7 @@ __all__ = ["configuration_figure", "trajectory_figure", "png_bytes", "CONFIGURAT
 
 DPI = 100
 CONFIGURATION_SIZE_PX = (1600, 800)  # width, height
-TRAJECTORY_SIZE_PX = (1400, 1000)
+TRAJECTORY_SIZE_PX = (1400, 1200)
 SIDE_COLOUR = {"base": "0.45", "a": "tab:blue", "b": "tab:orange"}
 AXIS_COLOUR = ("tab:red", "tab:green", "tab:blue")
 
@@ -261,11 +262,12 @@ _MIN_SPAN = {"q": 2.0, "qd": 1.0, "qdd": 0.5}  # deg, deg/s, deg/s²: the smalle
 def trajectory_figure(res: PlanResult) -> Figure:
     """Per side (columns a, b): joint angles, velocities and accelerations against time, one
     colour per module the joints lead to and one line style per joint of it; below, the smallest
-    pair clearance. A side that does not move is drawn on a fixed ±1 deg span and says so (else
+    pair clearance, and the base's attitude change in Σ_I (free-floating motion; with
+    ``--base-attitude keep|target`` also its angle to the goal attitude). A side that does not move is drawn on a fixed ±1 deg span and says so (else
     the axis would autoscale to 1e-10 deg of rounding noise)."""
     tr, chain = res.trajectory, res.chain
     fig = Figure(figsize=(TRAJECTORY_SIZE_PX[0] / DPI, TRAJECTORY_SIZE_PX[1] / DPI))
-    grid = fig.add_gridspec(4, 2, height_ratios=[2, 1.4, 1.4, 1.6])
+    grid = fig.add_gridspec(5, 2, height_ratios=[2, 1.4, 1.4, 1.6, 1.3])
     top = None
     series = (("q", np.degrees(tr.q_rad), "angle (deg)", None),
               ("qd", np.degrees(tr.qd_rad_s), "velocity (deg/s)", np.degrees(chain.velocity_max_rad_s)),
@@ -310,12 +312,24 @@ def trajectory_figure(res: PlanResult) -> Figure:
                label="certified lower bound over the motion")
     ax.axhline(0.0, color="tab:red", lw=1.2, label="zero (contact)")
     ax.set_ylabel("clearance (mm)", fontsize=9)
-    ax.set_xlabel("time (s)")
     ax.set_ylim(bottom=min(0.0, ax.get_ylim()[0]))
     ax.grid(alpha=0.3)
-    ax.tick_params(labelsize=8)
+    ax.tick_params(labelsize=8, labelbottom=False)
     ax.legend(loc="center left", bbox_to_anchor=(0.005, 0.5), fontsize=8, frameon=True,
               framealpha=0.85)
+    ax = fig.add_subplot(grid[4, :], sharex=top)
+    ff = res.free_floating
+    ax.plot(tr.t_s, ff.poses.attitude_change_deg, color="tab:brown", lw=2,
+            label="base attitude change from the start (inertial frame)")
+    if ff.R_goal is not None:
+        to_goal = [math.degrees(Rotation.from_matrix(ff.R_goal.T @ R).magnitude()) for R in ff.poses.R]
+        ax.plot(tr.t_s, to_goal, color="tab:cyan", lw=1.5, ls="--",
+                label=f"angle to the goal attitude (--base-attitude {res.base_attitude})")
+    ax.set_ylabel("base attitude (deg)", fontsize=9)
+    ax.set_xlabel("time (s)")
+    ax.grid(alpha=0.3)
+    ax.tick_params(labelsize=8)
+    ax.legend(loc="upper left", fontsize=8, frameon=True, framealpha=0.85)
     for a in fig.axes:
         for t in tr.segment_start_s[1:]:
             a.axvline(t, color="0.5", ls=":", lw=1)
