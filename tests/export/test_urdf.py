@@ -2,7 +2,6 @@
 the project's module poses, with the project's names, limits, geometry and inertials."""
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
@@ -62,19 +61,10 @@ def test_geometry_and_default_inertials(exported):
 
 def test_module_mass_properties_when_the_chain_has_them(tmp_path):
     """The attributes issue 9 adds to Module (mass_kg, inertia_kg_m2, com_offset_m) are used."""
-    @dataclasses.dataclass(frozen=True)
-    class WithMass:  # a Module with mass properties
-        name: str
-        side: str
-        link: int
-        radius_m: float
-        mass_kg: float = 12.5
-        inertia_kg_m2: tuple = (0.3, 0.4, 0.5)
-        com_offset_m: tuple = (0.01, -0.02, 0.03)
-
     chain = load_chain("smsrs9")
-    heavy = dataclasses.replace(chain, modules=tuple(WithMass(**dataclasses.asdict(m))
-                                                     for m in chain.modules))
+    heavy = dataclasses.replace(chain, modules=tuple(
+        dataclasses.replace(m, mass_kg=12.5, inertia_kg_m2=np.diag([0.3, 0.4, 0.5]),
+                            com_offset_m=np.array([0.01, -0.02, 0.03])) for m in chain.modules))
     text = urdf_text(heavy)
     assert "Inertials from the chain file" in text
     urdf = _load(write_urdf(heavy, tmp_path / "heavy.urdf"))
@@ -109,22 +99,11 @@ def test_cli_export(tmp_path, capsys):
 
 
 def test_a_module_that_fills_in_the_default_itself_is_said_to_be_the_default():
-    """Issue 9's Module carries the 20 kg cube as its default: the file still says so."""
-    @dataclasses.dataclass(frozen=True)
-    class Defaulted:
-        name: str
-        side: str
-        link: int
-        radius_m: float
-        mass_kg: float = 20.0
-        inertia_kg_m2: object = None
-        com_offset_m: object = None
-
+    """Issue 9's Module carries the 20 kg cube as its default (smsrs9 writes it out): the
+    file still says so."""
     chain = load_chain("smsrs9")
-    edge = 2 * chain.modules[0].radius_m / math.sqrt(3)
-    mods = tuple(Defaulted(**dataclasses.asdict(m), inertia_kg_m2=np.eye(3) * 20 * edge ** 2 / 6,
-                           com_offset_m=np.zeros(3)) for m in chain.modules)
-    text = urdf_text(dataclasses.replace(chain, modules=mods))
+    assert chain.modules[0].mass_kg == 20.0
+    text = urdf_text(chain)
     assert "Inertials of 9 module(s) without mass properties" in text
 
 
