@@ -21,6 +21,7 @@ _EXPORTS = {
     "solve_ik": "ik.solve", "IKResult": "ik.solve", "plan": "planning.pipeline",
     "PlanResult": "planning.pipeline", "PlanningError": "planning.pipeline",
     "CompromiseError": "planning.pipeline",
+    "base_poses": "planning.free_floating",
 }
 __all__ = [*_EXPORTS, "__version__"]
 

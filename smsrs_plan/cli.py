@@ -114,7 +114,8 @@ def _plan(args: argparse.Namespace) -> int:
         res = plan(args.from_, args.to, chain=args.chain, ik_select=args.ik_select, seed=args.seed,
                    method=args.method, iterations=_iterations(args), dt_s=args.dt,
                    clearance_margin_m=args.clearance_margin_m, strict=args.strict,
-                   time_budget_s=args.time_budget)
+                   time_budget_s=args.time_budget,
+                   base_attitude=args.base_attitude)
     except CompromiseError as err:
         print(f"smsrs-plan: not planned (--strict): {_one_line(err)}; nothing written",
               file=sys.stderr)
@@ -349,6 +350,11 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--ik-select", choices=("nearest", "best"), default="nearest",
                     help="nearest (default): among equally accurate IK solutions the one nearest "
                          "the start; best: the IK's own solution")
+    pl.add_argument("--base-attitude", choices=("free", "keep", "target"), default="free",
+                    help="free (default): the base turns as the joints move, and plan reports "
+                         "where it ends in the inertial frame; keep: choose the path so the base "
+                         "ends at its start attitude; target: at the inertial attitude the goal "
+                         "case implies (within 0.01 deg; else exit 3)")
     from .planning.safety import DEFAULT_CLEARANCE_MARGIN_M  # no solver imported
 
     _add_ik_options(pl, chain_default="the one the files name",

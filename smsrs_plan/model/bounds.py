@@ -15,7 +15,7 @@ import math
 import numbers
 
 __all__ = ["LENGTH_MAX_M", "RADIUS_MIN_M", "RADIUS_MAX_M", "ANGLE_MAX_DEG", "RATE_LIMITS",
-           "POSITION_MAX_M", "MAX_MODULES", "MAX_JOINTS", "MAX_ROWS_PER_SIDE", "DT_MIN_S",
+           "POSITION_MAX_M", "MASS_MIN_KG", "MASS_MAX_KG", "MAX_MODULES", "MAX_JOINTS", "MAX_ROWS_PER_SIDE", "DT_MIN_S",
            "DT_MAX_S", "MAX_SAMPLES", "MAX_ITERATIONS", "MAX_RUNS", "MAX_EVALUATIONS",
            "MAX_STARTS", "MAX_JOBS", "TIME_BUDGET_MAX_S", "STATE_CLEARANCE_M", "SEED_MAX",
            "check_seed", "check_count", "check_real", "check_q"]
@@ -30,6 +30,8 @@ RATE_LIMITS = {              # per-joint limits (deg/s, deg/s², deg/s³): (min,
     "acceleration_max_deg_s2": (0.01, 36_000.0),
     "jerk_max_deg_s3": (0.01, 360_000.0),
 }
+MASS_MIN_KG = 1e-3           # mass of one module: 1 g ..
+MASS_MAX_KG = 1e5            # .. 100 t (the International Space Station's modules are ~20 t)
 MAX_MODULES = 17             # modules in a chain: the base and 16 (the default has 9)
 MAX_JOINTS = 48              # actuated joints (the default has 24: three per neighbour pair)
 MAX_ROWS_PER_SIDE = 128      # D-H rows of one side, fixed rows included

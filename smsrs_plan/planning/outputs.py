@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..model.files import check_output_dir, write_folder
+from .free_floating import free_floating_document
 from .pipeline import PlanResult
 
 __all__ = ["CSV_COLUMNS", "trajectory_csv", "plan_document", "package_versions", "write_plan_files",
@@ -35,7 +36,9 @@ CSV_COLUMNS = (("q_deg", "q_rad"), ("qd_deg_s", "qd_rad_s"), ("qdd_deg_s2", "qdd
 
 
 def trajectory_csv(res: PlanResult) -> str:
-    """``t_s``, then per joint ``<joint>_q_deg``, ``_qd_deg_s``, ``_qdd_deg_s2``, ``_qddd_deg_s3``.
+    """``t_s``, then per joint ``<joint>_q_deg``, ``_qd_deg_s``, ``_qdd_deg_s2``, ``_qddd_deg_s3``,
+    then the base attitude in the inertial frame, ``base_qw,base_qx,base_qy,base_qz`` (unit
+    quaternion, Σ_b → Σ_I, free-floating motion).
 
     One row per sample of the regular grid (``t_s = k·dt``; the last row is at rest on the goal,
     up to one period after the motion ends). Numbers are written in Python's shortest form that
@@ -44,9 +47,10 @@ def trajectory_csv(res: PlanResult) -> str:
     tr = res.trajectory
     names = res.chain.joint_names
     header = ["t_s"] + [f"{j}_{col}" for j in names for col, _ in CSV_COLUMNS]
+    header += ["base_qw", "base_qx", "base_qy", "base_qz"]
     stacked = np.stack([np.degrees(tr[attr]) for _, attr in CSV_COLUMNS],
                        axis=2).reshape(tr.t_s.size, -1)
-    table = np.column_stack([tr.t_s, stacked])
+    table = np.column_stack([tr.t_s, stacked, res.free_floating.poses.quaternion_wxyz])
     out = io.StringIO()
     out.write(",".join(header) + "\n")
     for row in table.tolist():
@@ -139,6 +143,7 @@ def plan_document(res: PlanResult) -> dict:
         },
         "seed": res.seed, "method": res.method, "iterations": res.iterations,
         "timing_s": res.timing_s,
+        "free_floating": _free_floating(res),
         "versions": package_versions(),
         "files": list(PLAN_FILES),
     }
@@ -149,6 +154,23 @@ def check_plan_dir(out_dir: str | os.PathLike) -> Path:
     dangling link in the way, no permission, a read-only file system, a name too long, or an
     existing folder holding something else than a plan's files."""
     return check_output_dir(out_dir, replaceable=PLAN_FILES + _FILMS)
+
+
+def _free_floating(res: PlanResult) -> dict:
+    ff = res.free_floating
+    geometry = ("rest-to-rest straight segments between the waypoints: the path the base-attitude "
+                "optimisation integrated" if res.base_attitude != "free" else
+                "the trajectory as generated (rest-to-rest straight segments between the waypoints)")
+    doc = free_floating_document(res.chain, ff, mode=res.base_attitude, goal_what=ff.goal_matches,
+                                 R_goal=ff.R_goal, path_geometry=geometry)
+    doc["path_joint_motion_deg"] = float(np.degrees(np.abs(np.diff(res.waypoints_rad, axis=0)).sum()))
+    if ff.attitude_path is not None:
+        ap = ff.attitude_path
+        doc["attitude_path"] = {"message": ap.message, "knots": ap.knots,
+                                "optimised_attitude_error_deg": ap.attitude_error_deg,
+                                "attempts": ap.attempts, "time_s": ap.time_s}
+        doc["free_reference"] = ff.free_reference
+    return doc
 
 
 def write_plan_files(out_dir: str | os.PathLike, files: dict[str, bytes | str]) -> Path:
