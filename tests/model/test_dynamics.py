@@ -38,7 +38,9 @@ def _chain_text(**module_fields):
 
 
 @pytest.mark.parametrize("fields, message", [
-    ({"mass_kg": -1.0}, "mass_kg: must be positive"),
+    ({"mass_kg": -1.0}, "mass_kg: must be within 0.001 .. 100000 kg"),
+    ({"mass_kg": 1e9}, "mass_kg: must be within 0.001 .. 100000 kg"),
+    ({"com_offset_m": "[0, 0, 50]"}, "com_offset_m: must be within 10 m of the module centre"),
     ({"inertia_kg_m2": "[[1, 0.5, 0], [0, 1, 0], [0, 0, 1]]"}, "inertia_kg_m2: must be symmetric"),
     ({"inertia_kg_m2": "[[1, 0, 0], [0, -1, 0], [0, 0, 1]]"}, "must be positive definite"),
     ({"inertia_kg_m2": "[[1, 0, 0], [0, 1, 0], [0, 0, 3]]"}, "triangle inequality"),
