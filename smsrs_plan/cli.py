@@ -115,7 +115,8 @@ def _plan(args: argparse.Namespace) -> int:
                    method=args.method, iterations=_iterations(args), dt_s=args.dt,
                    clearance_margin_m=args.clearance_margin_m, strict=args.strict,
                    time_budget_s=args.time_budget,
-                   path_method=args.path, trajectory=args.trajectory)
+                   base_attitude=args.base_attitude, path_method=args.path,
+                   trajectory=args.trajectory)
     except CompromiseError as err:
         print(f"smsrs-plan: not planned (--strict): {_one_line(err)}; nothing written",
               file=sys.stderr)
@@ -357,6 +358,11 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--trajectory", choices=("nonstop", "rest-to-rest"), default="nonstop",
                     help="nonstop (default): pass waypoints without stopping when that timed motion "
                          "is certified collision-free; rest-to-rest: stop at every waypoint")
+    pl.add_argument("--base-attitude", choices=("free", "keep", "target"), default="free",
+                    help="free (default): the base turns as the joints move, and plan reports "
+                         "where it ends in the inertial frame; keep: choose the path so the base "
+                         "ends at its start attitude; target: at the inertial attitude the goal "
+                         "case implies (within 0.01 deg; else exit 3)")
     from .planning.safety import DEFAULT_CLEARANCE_MARGIN_M  # no solver imported
 
     _add_ik_options(pl, chain_default="the one the files name",
