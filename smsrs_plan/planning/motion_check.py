@@ -236,6 +236,12 @@ def check_timed(chain: Chain, state_at, duration_s: float, *, dt_s: float = 0.1,
     amax = chain.acceleration_max_rad_s2
     margin = float(clearance_margin_m)
     T = float(duration_s)
+    if clear.moving.size == 0:  # every distance is constant: the start's clearances hold throughout
+        c = pair_clearances_m(chain, state_at(np.zeros(1))[0][0])
+        k = int(np.argmin(c))
+        ok = bool(c[k] > 0 and c[k] >= margin)
+        return _result(ok, bool(c[k] <= 0), float(c[k]), float(c[k]), (names[pi[k]], names[pj[k]]),
+                       0.0, 1, "every pair keeps a constant distance", margin)
     n_steps = max(1, int(math.ceil(T / dt_s - 1e-9)))
     t = np.linspace(0.0, T, n_steps + 1)
     Q, V = state_at(t)
@@ -308,6 +314,8 @@ def sampled_collision(chain: Chain, q0_rad: np.ndarray, q1_rad: np.ndarray, *,
     q0 = np.asarray(q0_rad, float)
     dq = np.asarray(q1_rad, float) - q0
     s = np.linspace(0.0, 1.0, int(samples))
+    if clear.moving.size == 0:  # no joint moves one module relative to another
+        return None
     C = clear(q0 + s[:, None] * dq)
     k, p = np.unravel_index(int(np.argmin(C)), C.shape)
     if C[k, p] > 0:

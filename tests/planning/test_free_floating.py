@@ -142,7 +142,7 @@ def test_bad_mass_properties_are_exit_2(tmp_path, run_cli):
     start = _write_state(tmp_path, "start", [0] * 6)
     r = run_cli("plan", "--from", start, "--to", start, "--out", tmp_path / "o")
     assert r.returncode == 2
-    assert "mass_kg: must be positive" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert "mass_kg: must be within" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
 def test_target_attitude_uses_the_base_target_or_fits_the_task(chain, cases):
