@@ -115,7 +115,8 @@ def _plan(args: argparse.Namespace) -> int:
                    method=args.method, iterations=_iterations(args), dt_s=args.dt,
                    clearance_margin_m=args.clearance_margin_m, strict=args.strict,
                    time_budget_s=args.time_budget,
-                   base_attitude=args.base_attitude)
+                   base_attitude=args.base_attitude, path_method=args.path,
+                   trajectory=args.trajectory)
     except CompromiseError as err:
         print(f"smsrs-plan: not planned (--strict): {_one_line(err)}; nothing written",
               file=sys.stderr)
@@ -350,6 +351,13 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--ik-select", choices=("nearest", "best"), default="nearest",
                     help="nearest (default): among equally accurate IK solutions the one nearest "
                          "the start; best: the IK's own solution")
+    pl.add_argument("--path", choices=("detour", "detour+shorten", "pathopt"), default="detour",
+                    help="when the straight motion collides: detour (default; OMPL RRTConnect with "
+                         "the certified motion check), detour+shorten (then shortened by IPOPT: "
+                         "shorter motion, slower planning) or pathopt (CasADi path optimisation)")
+    pl.add_argument("--trajectory", choices=("nonstop", "rest-to-rest"), default="nonstop",
+                    help="nonstop (default): pass waypoints without stopping when that timed motion "
+                         "is certified collision-free; rest-to-rest: stop at every waypoint")
     pl.add_argument("--base-attitude", choices=("free", "keep", "target"), default="free",
                     help="free (default): the base turns as the joints move, and plan reports "
                          "where it ends in the inertial frame; keep: choose the path so the base "

@@ -39,17 +39,23 @@ from ..model.files import Fields, InputError, printable, read_document, resolve_
 from ..model.fitness import Fitness, build_fitness
 from ..model.kinematics import kinematics, module_pairs, pair_clearances_m
 from ..progress import progress
-from .motion_check import MotionCheck, check_segment
+from .detour import find_detour
+from .motion_check import MotionCheck, check_segment, sampled_collision
+from .nonstop import plan_nonstop_trajectory
 from .free_floating import (ATTITUDE_TOL_DEG, BASE_ATTITUDE_MODES, attitude_path,
                             free_floating_report, rotation_angle_deg, target_attitude)
-from .pathopt import find_path
+from .pathopt import find_path, shorten_path
 from .safety import DEFAULT_CLEARANCE_MARGIN_M
 from .trajectory import plan_trajectory
 
 __all__ = ["PlanningError", "CompromiseError", "PlanResult", "Endpoint", "resolve_endpoint", "plan",
-           "describe_plan", "IK_SELECT", "DEFAULT_CLEARANCE_MARGIN_M"]
+           "describe_plan", "IK_SELECT", "DEFAULT_CLEARANCE_MARGIN_M", "PATH_METHODS",
+           "TRAJECTORY_MODES"]
 
 IK_SELECT = ("nearest", "best")
+# OMPL RRTConnect (planning/detour.py), the same then shortened by CasADi, or CasADi alone (pathopt.py)
+PATH_METHODS = ("detour", "detour+shorten", "pathopt")
+TRAJECTORY_MODES = ("nonstop", "rest-to-rest")
 
 
 class PlanningError(RuntimeError):
@@ -80,10 +86,14 @@ class PlanResult(Result):
       ``ik_best``: the first stage's; ``nearest``: the NearestResult (None with ``best``);
       ``start_ik``: the start case's IKResult (None for a start state); ``ik_select``
     - ``direct``: the straight segment from start to goal is certified collision-free;
-      ``direct_check``: its MotionCheck; ``path``: the PathResult when it was not
-    - ``waypoints_rad`` (K, n_joints); ``trajectory``: TrajectoryResult (samples, duration)
-    - ``check``: MotionCheck of the whole motion (its clearance is that of the pairs that move
+      ``direct_check``: its MotionCheck; ``path``: the DetourResult or PathResult when it was not
+      (``path_method`` says which)
+    - ``waypoints_rad`` (K, n_joints); ``trajectory``: TrajectoryResult (samples, duration;
+      ``trajectory.mode``: ``nonstop`` or ``rest-to-rest``)
+    - ``check``: MotionCheck of the whole motion as executed (the timed motion for a non-stop
+      trajectory, else the piecewise straight path; its clearance is that of the pairs that move
       relative to each other, ``kinematics(chain).moving``, and its closest pair);
+      ``path_check``: that of the piecewise straight path through the waypoints;
       ``clearance_margin_m``: the gap every stage kept; ``sample_clearance_m``: smallest pair
       clearance at each trajectory sample (m); ``sample_clearance_varying_m``: the same over
       the pairs whose distance the joints can change (neighbours keep theirs)
@@ -279,7 +289,9 @@ def plan(start, goal, *, chain: Chain | str | os.PathLike | None = None,
          ik_select: str = "nearest", seed: int = 0, method: str = "fast", iterations: int = 1000,
          dt_s: float = 0.1, fitness_tol: float = 1e-9, knot_counts: tuple[int, ...] | None = None,
          clearance_margin_m: float = DEFAULT_CLEARANCE_MARGIN_M, strict: bool = False,
-         time_budget_s: float | None = None, base_attitude: str = "free") -> PlanResult:
+         time_budget_s: float | None = None, path_method: str = "detour",
+         trajectory: str = "nonstop", detour_time_s: float | None = None,
+         base_attitude: str = "free") -> PlanResult:
     """Plan the motion from ``start`` to ``goal``.
 
     ``start``: a bundled name or file — a state (``q_deg``), a case (its IK is solved first) or
@@ -298,6 +310,15 @@ def plan(start, goal, *, chain: Chain | str | os.PathLike | None = None,
     (default :data:`DEFAULT_CLEARANCE_MARGIN_M`); a start or goal state closer than it is refused
     (InputError). ``strict``: raise :class:`CompromiseError` (before any motion is planned) when
     a case is met only as a best compromise, instead of planning to the compromise.
+
+    ``path_method`` when the straight segment collides: ``detour`` (default; OMPL RRTConnect with
+    the certified motion check, :func:`~smsrs_plan.planning.detour.find_detour`, planning time
+    limit ``detour_time_s``), ``detour+shorten`` (that path then shortened by IPOPT,
+    :func:`~smsrs_plan.planning.pathopt.shorten_path`) or ``pathopt`` (CasADi knot optimisation
+    from straight and bent guesses). ``trajectory``: ``nonstop`` (default; passes waypoints
+    without stopping when that timed motion is certified, :mod:`~smsrs_plan.planning.nonstop`) or
+    ``rest-to-rest`` (stops at every waypoint; the executed path is exactly the piecewise
+    straight one).
     ``base_attitude``: ``free`` (the joints move as planned, the base turns as the physics says,
     reported), ``keep`` (the path is chosen so the base ends at its start attitude) or ``target``
     (at the inertial attitude the goal case implies,
@@ -307,6 +328,10 @@ def plan(start, goal, *, chain: Chain | str | os.PathLike | None = None,
     """
     if ik_select not in IK_SELECT:
         raise ValueError(f"ik_select must be one of {IK_SELECT}, not {ik_select!r}")
+    if path_method not in PATH_METHODS:
+        raise ValueError(f"path_method must be one of {PATH_METHODS}, not {path_method!r}")
+    if trajectory not in TRAJECTORY_MODES:
+        raise ValueError(f"trajectory must be one of {TRAJECTORY_MODES}, not {trajectory!r}")
     check_options(method=method, seed=seed, iterations=iterations, ftol=0.0, n_polish=1,
                   n_starts=1, reached_tol=1.0, time_budget_s=time_budget_s)
     bounds.check_real(dt_s, "dt_s", minimum=bounds.DT_MIN_S, maximum=bounds.DT_MAX_S)
@@ -382,15 +407,26 @@ def plan(start, goal, *, chain: Chain | str | os.PathLike | None = None,
     t_ik = time.perf_counter() - t0
 
     t1 = time.perf_counter()
-    direct_check = check_segment(chain, q_start, q_goal, clearance_margin_m=margin)
+    direct_check = (sampled_collision(chain, q_start, q_goal)
+                    or check_segment(chain, q_start, q_goal, clearance_margin_m=margin))
     path = None
     if direct_check.certified:
         waypoints = np.vstack([q_start, q_goal])
         check: MotionCheck = direct_check
     else:
-        with progress("path optimisation (the straight motion is not certified)"):
-            path = find_path(chain, q_start, q_goal, seed=seed, knot_counts=knot_counts,
-                             clearance_margin_m=margin)
+        if path_method.startswith("detour"):
+            path = find_detour(chain, q_start, q_goal, seed=seed, time_limit_s=detour_time_s,
+                               clearance_margin_m=margin)
+            if path.success and path_method == "detour+shorten":
+                short = shorten_path(chain, path.waypoints_rad, clearance_margin_m=margin)
+                path.update(shortened=short)
+                if short.success:
+                    path.update(waypoints_rad=short.waypoints_rad, check=short.check,
+                                message=f"{path.message}; {short.message}")
+        else:
+            with progress("path optimisation (the straight motion is not certified)"):
+                path = find_path(chain, q_start, q_goal, seed=seed, knot_counts=knot_counts,
+                                 clearance_margin_m=margin)
         if not path.success:
             raise PlanningError(f"the straight motion is not collision-free ({direct_check.message}) "
                                 f"and {path.message}")
@@ -398,7 +434,14 @@ def plan(start, goal, *, chain: Chain | str | os.PathLike | None = None,
     t_path = time.perf_counter() - t1
 
     t2 = time.perf_counter()
-    traj = plan_trajectory(waypoints, chain, dt_s=dt_s)
+    path_check = check
+    if trajectory == "nonstop":
+        traj = plan_nonstop_trajectory(waypoints, chain, dt_s=dt_s, clearance_margin_m=margin)
+        if traj.mode == "nonstop":
+            check = traj.timed_check
+    else:
+        traj = plan_trajectory(waypoints, chain, dt_s=dt_s)
+        traj.update(mode="rest-to-rest", rest_to_rest_duration_s=traj.duration_s)
     R0, p0 = T_base0[:3, :3], T_base0[:3, 3]
     report = free_floating_report(chain, traj, R0=R0, p0_m=p0)
     report.update(R_start=R0, p_start_m=p0, R_goal=None, goal_matches=None, attitude_path=None,
@@ -420,7 +463,9 @@ def plan(start, goal, *, chain: Chain | str | os.PathLike | None = None,
                     "base_attitude_change_deg": rotation_angle_deg(R0.T @ report.R_final),
                     "goal_attitude_error_deg": rotation_angle_deg(R_goal.T @ report.R_final)}
         waypoints, check = ap.waypoints_rad, ap.check
-        traj = plan_trajectory(waypoints, chain, dt_s=dt_s)
+        traj = plan_trajectory(waypoints, chain, dt_s=dt_s)  # rest to rest: the optimised path
+        traj.update(mode="rest-to-rest", rest_to_rest_duration_s=traj.duration_s)
+        path_check = check
         report = free_floating_report(chain, traj, R0=R0, p0_m=p0)
         err = rotation_angle_deg(R_goal.T @ report.R_final)
         if err > ATTITUDE_TOL_DEG:
@@ -440,7 +485,8 @@ def plan(start, goal, *, chain: Chain | str | os.PathLike | None = None,
         start=start_ep, goal=goal_ep, q_start_rad=q_start, q_goal_rad=q_goal, ik=ik,
         ik_best=ik_best, nearest=near, start_ik=start_ik, ik_select=ik_select,
         direct=bool(direct_check.certified), direct_check=direct_check, path=path,
-        waypoints_rad=waypoints, trajectory=traj, check=check, sample_clearance_m=sample_clearance,
+        waypoints_rad=waypoints, trajectory=traj, check=check, path_check=path_check,
+        path_method=path_method, sample_clearance_m=sample_clearance,
         sample_clearance_varying_m=sample_clearance_varying,
         joint_motion_rad=q_goal - q_start, chain=chain, seed=seed, method=method,
         iterations=iterations, fitness_tol=fitness_tol, clearance_margin_m=margin, strict=strict,
@@ -487,7 +533,13 @@ def describe_plan(res: PlanResult) -> str:
         lines.append(f"  side {side}: " + " ".join(f"{signed[i]:+.1f}" for i in cols))
     tr = res.trajectory
     segs = len(res.waypoints_rad) - 1
-    how = "straight segment" if res.direct else f"{segs} straight segments (path optimisation)"
+    finder = {"detour": "OMPL detour", "detour+shorten": "OMPL detour, shortened"}.get(
+        res.path_method, "path optimisation")
+    how = "straight segment" if res.direct else f"{segs} segments ({finder})"
+    mode = tr.get("mode", "rest-to-rest")
+    if not res.direct:
+        how += (f", passing the waypoints without stopping (rest-to-rest: "
+                f"{tr.rest_to_rest_duration_s:.2f} s)" if mode == "nonstop" else ", stopping at each waypoint")
     if res.base_attitude != "free":
         how = f"{segs} straight segments, rest to rest (base-attitude path)"
     lines.append(f"trajectory: {tr.duration_s:.2f} s, {how}, {tr.t_s.size} samples every {tr.dt_s:g} s")

@@ -1,0 +1,230 @@
+"""Fast detours: OMPL's RRTConnect in joint space with a certified, compiled, batched motion check.
+
+When the straight joint-space segment from start to goal collides, :func:`find_detour` asks OMPL
+(the ``ompl`` package) for a path: a ``RealVectorStateSpace`` over the joint box
+(``chain.q_min_rad`` .. ``chain.q_max_rad``), ``RRTConnect`` as the planner (or another OMPL
+geometric planner by name), OMPL's ``PathSimplifier`` to shorten the answer. OMPL sees the satellite
+through two Python callbacks, both backed by the one clearance model of
+:mod:`smsrs_plan.model.kinematics` compiled to C (:mod:`smsrs_plan.model.compiled`):
+
+- a configuration is valid when every moving module pair keeps more than ``clearance_m``
+  (the clearance ``‖p_i − p_j‖ − r_i − r_j``, metres, module centres in Σ_b);
+- a motion (a straight joint-space segment) is valid only when it is *certified*: with
+  ``β = L @ |Δq|`` (the Lipschitz matrix of :mod:`smsrs_plan.planning.motion_check`, metres), the
+  clearance between two checked points ``s_a < s_b`` of the segment cannot fall below
+  ``(c(s_a) + c(s_b) − β·(s_b − s_a)) / 2``. :func:`certify_segment` bisects, evaluating all new
+  midpoints of one level in one batched call, until every interval's bound exceeds
+  ``clearance_m`` (valid) or a point or a too-short interval fails (not valid).
+
+So every edge OMPL keeps is collision-free by construction. After OMPL's simplifier,
+:func:`straighten_joints` takes out the motion of joints the detour does not need: a random
+sampling planner moves every joint out and back, while the time a jerk-limited trajectory takes is
+set by the joint that travels farthest. The returned path is checked once more by
+:func:`~smsrs_plan.planning.motion_check.check_path`. OMPL's messages are silenced,
+and its random numbers are seeded from ``seed`` (``ompl.util.RNG.setSeed``).
+
+Angles in radians, lengths in metres, times in seconds.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from ..model.result import Result
+
+from ..model.chain import Chain
+from .motion_check import BatchClearance, batch_clearance, check_path
+
+__all__ = ["DetourResult", "find_detour", "certify_segment", "straighten_joints", "PLANNERS",
+           "DETOUR_TIME_S"]
+
+PLANNERS = ("RRTConnect", "BKPIECE1", "KPIECE1", "RRT", "PRM", "LBKPIECE1")
+DETOUR_TIME_S = 5.0  # default planning time limit (s); a path that exists is found in far less
+_MAX_DEPTH = 24      # bisection levels of certify_segment (intervals down to 2^-24 of a segment)
+
+
+class DetourResult(Result):
+    """``success``; ``waypoints_rad`` (K, n_joints) from start to goal, certified straight segments
+    between them (None without success); ``check`` (MotionCheck of the whole path); ``planner``;
+    ``raw_waypoints`` (the planner's own vertices before simplification); ``time_s``
+    (``plan``, ``simplify``, ``check``, ``total``); ``n_state_checks``, ``n_motion_checks``,
+    ``n_configurations`` (clearance evaluations, each of all moving pairs); ``message``."""
+
+
+def certify_segment(clearance: BatchClearance, q0_rad: np.ndarray, q1_rad: np.ndarray, *,
+                    clearance_m: float = 1e-3, c0: np.ndarray | None = None,
+                    c1: np.ndarray | None = None) -> bool:
+    """True when the straight segment q0 → q1 keeps every moving pair above ``clearance_m`` (m).
+
+    Certified, not sampled: see the module docstring. ``c0``, ``c1``: the end clearances when
+    already known. False also when 2^24 intervals would not settle it (a grazing contact).
+    """
+    q0 = np.asarray(q0_rad, float)
+    dq = np.asarray(q1_rad, float) - q0
+    beta = clearance.lipschitz_m @ np.abs(dq)
+    if c0 is None or c1 is None:
+        ends = clearance(np.vstack([q0, q0 + dq]))
+        c0, c1 = ends[0], ends[1]
+    if min(c0.min(), c1.min()) <= clearance_m:
+        return False
+    # open intervals: (s_a, width, c_a, c_b)
+    s = np.zeros(1)
+    width = 1.0
+    ca_, cb_ = c0[None, :], c1[None, :]
+    for _ in range(_MAX_DEPTH + 1):
+        bound = ((ca_ + cb_ - beta * width) / 2).min(axis=1)
+        open_ = bound <= clearance_m
+        if not open_.any():
+            return True
+        s, ca_, cb_ = s[open_], ca_[open_], cb_[open_]
+        width /= 2
+        cm = clearance(q0 + (s + width)[:, None] * dq)
+        if cm.min() <= clearance_m:
+            return False
+        s = np.r_[s, s + width]
+        ca_, cb_ = np.vstack([ca_, cm]), np.vstack([cm, cb_])
+    return False
+
+
+def straighten_joints(clearance: BatchClearance, waypoints_rad: np.ndarray, *,
+                      clearance_m: float = 1e-3, fractions: tuple[float, ...] = (1.0, 0.5, 0.25),
+                      max_rounds: int = 200) -> np.ndarray:
+    """Move single joints of the interior waypoints towards the straight start → goal line.
+
+    Joint j's straight value at waypoint k is ``q_start_j + σ_k (q_goal_j − q_start_j)``, ``σ_k``
+    the fraction of the path length up to k. Greedy: joints in order of their excess travel
+    (``Σ_k |ΔW_kj| − |q_goal_j − q_start_j|``, rad), the whole way first, then half, a quarter;
+    a change is kept when every segment it touches stays certified (:func:`certify_segment`
+    with ``clearance_m``), and the search starts again. Start and goal do not move.
+    """
+    W = np.array(waypoints_rad, float)
+    if len(W) < 3:
+        return W
+    for _ in range(max_rounds):
+        seg = np.linalg.norm(np.diff(W, axis=0), axis=1)
+        frac = np.r_[0.0, np.cumsum(seg)] / max(seg.sum(), 1e-300)
+        straight = W[0] + frac[:, None] * (W[-1] - W[0])
+        excess = np.abs(np.diff(W, axis=0)).sum(axis=0) - np.abs(W[-1] - W[0])
+        changed = False
+        for f in fractions:
+            for j in np.argsort(-excess, kind="stable"):
+                if excess[j] < 1e-3:
+                    break
+                trial = W.copy()
+                trial[1:-1, j] += f * (straight[1:-1, j] - W[1:-1, j])
+                if all(certify_segment(clearance, a, b, clearance_m=clearance_m)
+                       for a, b in zip(trial[:-1], trial[1:])):
+                    W, changed = trial, True
+                    break
+            if changed:
+                break
+        if not changed:
+            break
+    return W
+
+
+def _ompl():
+    """Import OMPL quietly: no log lines on stdout (its messages would mix with ours)."""
+    from ompl import base as ob, geometric as og, util as ou
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)
+    return ob, og, ou
+
+
+def find_detour(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *,
+                clearance_m: float = 1e-3, planner: str = "RRTConnect", time_limit_s: float | None = None,
+                simplify: bool = True, seed: int = 0, clearance_margin_m: float = 0.0) -> DetourResult:
+    """A certified collision-free piecewise straight path from ``q_start_rad`` to ``q_goal_rad`` (rad).
+
+    ``planner``: one of :data:`PLANNERS` (OMPL geometric planners); ``time_limit_s``: OMPL's
+    planning time (default :data:`DETOUR_TIME_S`); ``simplify``: OMPL's ``PathSimplifier``
+    (``simplifyMax``: vertex reduction and shortcuts; its edges go through the same certified
+    motion check), then :func:`straighten_joints`. ``clearance_m``: the margin every edge keeps
+    (m) beyond ``clearance_margin_m`` (the plan's margin, which the final check certifies); an end
+    closer than that lowers it to a quarter of the end's own gap beyond the margin.
+    """
+    if planner not in PLANNERS:
+        raise ValueError(f"planner must be one of {PLANNERS}, not {planner!r}")
+    t0 = time.perf_counter()
+    ob, og, ou = _ompl()
+    ou.RNG.setSeed(int(seed) + 1)  # OMPL ignores 0
+    clearance = batch_clearance(chain)
+    evals0 = clearance.evaluations
+    n = chain.n_joints
+    q0, q1 = np.asarray(q_start_rad, float), np.asarray(q_goal_rad, float)
+    ends = clearance(np.vstack([q0, q1]))
+    margin = float(clearance_margin_m)
+    gap = float(ends.min()) - margin
+    clearance_m = margin + (min(float(clearance_m), gap / 4) if gap > 0 else float(clearance_m))
+
+    space = ob.RealVectorStateSpace(n)
+    bounds = ob.RealVectorBounds(n)
+    for k in range(n):
+        bounds.setLow(k, float(chain.q_min_rad[k]))
+        bounds.setHigh(k, float(chain.q_max_rad[k]))
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+    counts = {"state": 0, "motion": 0}
+
+    def vector(state) -> np.ndarray:
+        return np.fromiter((state[k] for k in range(n)), float, n)
+
+    def valid(state) -> bool:
+        counts["state"] += 1
+        return bool(clearance(vector(state)).min() > clearance_m)  # a Python bool (OMPL needs one)
+
+    class CertifiedMotion(ob.MotionValidator):
+        def checkMotion(self, a, b) -> bool:
+            counts["motion"] += 1
+            return bool(certify_segment(clearance, vector(a), vector(b), clearance_m=clearance_m))
+
+    si.setStateValidityChecker(valid)
+    motion = CertifiedMotion(si)
+    si.setMotionValidator(motion)
+    si.setup()
+    ss = og.SimpleSetup(si)
+    start, goal = space.allocState(), space.allocState()
+    for k in range(n):
+        start[k], goal[k] = float(q0[k]), float(q1[k])
+    ss.setStartAndGoalStates(start, goal)
+    ss.setPlanner(getattr(og, planner)(si))
+    limit = DETOUR_TIME_S if time_limit_s is None else float(time_limit_s)
+    status = ss.solve(limit)
+    t_plan = time.perf_counter() - t0
+    solved = bool(ss.haveExactSolutionPath())
+
+    def states(path) -> np.ndarray:
+        return np.array([vector(path.getState(i)) for i in range(path.getStateCount())])
+
+    raw = W = None
+    t_simplify = 0.0
+    if solved:
+        path = ss.getSolutionPath()
+        raw = states(path)
+        if simplify:
+            t1 = time.perf_counter()
+            og.PathSimplifier(si).simplifyMax(path)
+        W = states(path)
+        W[0], W[-1] = q0, q1  # the planner copies them; keep them bit-exact
+        if simplify:
+            W = straighten_joints(clearance, W, clearance_m=clearance_m)
+            t_simplify = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    check = check_path(chain, W, clearance_margin_m=margin) if solved else None
+    t_check = time.perf_counter() - t2
+    success = solved and check.certified
+    timing = {"plan": t_plan, "simplify": t_simplify, "check": t_check,
+              "total": time.perf_counter() - t0}
+    common = dict(planner=planner, raw_waypoints=raw, time_s=timing, n_state_checks=counts["state"],
+                  n_motion_checks=counts["motion"],
+                  n_configurations=clearance.evaluations - evals0)
+    # drop OMPL's objects in a fixed order (the Python motion validator last)
+    del ss, si, motion
+    if success:
+        return DetourResult(success=True, waypoints_rad=W, check=check, **common,
+                            message=f"collision-free detour through {len(W) - 2} waypoint(s) found "
+                                    f"by OMPL {planner} in {timing['total']:.3f} s")
+    why = (f"OMPL {planner} found no collision-free path in {limit:g} s (OMPL status: {status})"
+           if not solved
+           else f"the path OMPL {planner} found is not certified ({check.message})")
+    return DetourResult(success=False, waypoints_rad=None, check=check, **common, message=why)
