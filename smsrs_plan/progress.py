@@ -25,6 +25,9 @@ log = logging.getLogger("smsrs_plan")
 @contextlib.contextmanager
 def progress(what: str, *, after_s: float = AFTER_S):
     """Say ``what ...`` if the block runs longer than ``after_s`` seconds, then how long it took."""
+    if not log.isEnabledFor(logging.INFO):  # nobody listens (the API's default): no timer thread
+        yield
+        return
     t0 = time.perf_counter()
     said = threading.Event()
 

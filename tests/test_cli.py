@@ -132,3 +132,30 @@ def test_quiet_silences_progress(monkeypatch, capsys):
     assert "IK of case3 (DE) ..." in err and "IK of case3 (DE): done in" in err
     assert cli.main(["ik", "case3", "--method", "de", "--iterations", "3", "-q"]) == cli.EXIT_COMPROMISE
     assert capsys.readouterr().err == ""
+
+
+def test_progress_says_nothing_and_starts_no_thread_when_nobody_listens(monkeypatch):
+    import logging
+    import threading
+
+    from smsrs_plan import progress as progress_module
+
+    timers, real_timer = [], threading.Timer
+
+    def counted_timer(*args, **kwargs):
+        timers.append(real_timer(*args, **kwargs))
+        return timers[-1]
+
+    monkeypatch.setattr(progress_module.threading, "Timer", counted_timer)
+    log, level = progress_module.log, progress_module.log.level
+    try:
+        log.setLevel(logging.WARNING)  # the API's default: no handler shows INFO
+        with progress_module.progress("quiet step", after_s=0.0):
+            pass
+        assert timers == []
+        log.setLevel(logging.INFO)
+        with progress_module.progress("listened step", after_s=60.0):
+            pass
+        assert len(timers) == 1
+    finally:
+        log.setLevel(level)
