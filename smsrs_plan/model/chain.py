@@ -111,15 +111,18 @@ class Chain:
     rows_b: tuple[Row, ...]
     modules: tuple[Module, ...]
 
-    @property
+    # Derived values are computed once per chain (the solvers read them in their inner loops);
+    # the arrays are read-only, so no caller can change the chain through them.
+
+    @functools.cached_property
     def joint_rows(self) -> tuple[Row, ...]:
         return tuple(r for r in self.rows_a + self.rows_b if not r.fixed)
 
-    @property
+    @functools.cached_property
     def n_joints(self) -> int:
         return len(self.joint_rows)
 
-    @property
+    @functools.cached_property
     def joint_names(self) -> tuple[str, ...]:
         """``qa1..qaN`` then ``qb1..qbM``: actuated joints of each side, from the base outward."""
         na = sum(not r.fixed for r in self.rows_a)
@@ -127,29 +130,31 @@ class Chain:
         return tuple(f"qa{k}" for k in range(1, na + 1)) + tuple(f"qb{k}" for k in range(1, nb + 1))
 
     def _joint_array(self, attr: str) -> np.ndarray:
-        return np.array([getattr(r, attr) for r in self.joint_rows])
+        values = np.array([getattr(r, attr) for r in self.joint_rows])
+        values.setflags(write=False)
+        return values
 
-    @property
+    @functools.cached_property
     def q_min_rad(self) -> np.ndarray:
         return self._joint_array("q_min_rad")
 
-    @property
+    @functools.cached_property
     def q_max_rad(self) -> np.ndarray:
         return self._joint_array("q_max_rad")
 
-    @property
+    @functools.cached_property
     def velocity_max_rad_s(self) -> np.ndarray:
         return self._joint_array("velocity_max_rad_s")
 
-    @property
+    @functools.cached_property
     def acceleration_max_rad_s2(self) -> np.ndarray:
         return self._joint_array("acceleration_max_rad_s2")
 
-    @property
+    @functools.cached_property
     def jerk_max_rad_s3(self) -> np.ndarray:
         return self._joint_array("jerk_max_rad_s3")
 
-    @property
+    @functools.cached_property
     def module_names(self) -> tuple[str, ...]:
         return tuple(m.name for m in self.modules)
 
