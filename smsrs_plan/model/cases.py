@@ -20,8 +20,8 @@ from .chain import Chain, load_chain
 from .files import Fields, InputError, expect_kind, read_document, resolve_file
 
 __all__ = ["Target", "Case", "Pair", "load_case", "case_from_document", "make_case", "task_pairs",
-           "base_pose_from_document", "load_state", "state_from_document", "chain_file",
-           "project_rotation", "ERROR_KINDS"]
+           "base_pose_from_document", "load_state", "state_from_document", "joint_angles",
+           "chain_file", "project_rotation", "ERROR_KINDS"]
 
 ERROR_KINDS = ("pose", "position", "attitude")
 ORTHO_TOL = 1e-2  # ‖RᵀR − I‖_F up to which a printed rotation is projected onto SO(3)
@@ -257,19 +257,26 @@ def load_state(name_or_path: str | os.PathLike, chain: Chain) -> np.ndarray:
     return state_from_document(path, read_document(path), chain)
 
 
+def joint_angles(fields: Fields, key: str, chain: Chain) -> np.ndarray:
+    """The joint angles (rad) of field ``key`` (degrees, one per joint of ``chain``), each within
+    its limits; InputError naming the file, the field and the joint otherwise."""
+    q_deg = fields.array(key, (chain.n_joints,))
+    q = np.radians(q_deg)
+    bad = np.flatnonzero(~chain.within_limits(q))
+    if bad.size:
+        i = int(bad[0])
+        raise fields.error(key, f"joint {chain.joint_names[i]} (entry {i}) = {q_deg[i]:g} deg is "
+                                f"outside its limits {math.degrees(chain.q_min_rad[i]):g} .. "
+                                f"{math.degrees(chain.q_max_rad[i]):g} deg")
+    return q
+
+
 def state_from_document(path: Path, doc: dict, chain: Chain) -> np.ndarray:
     """The joint angles (rad) of a state document already read from ``path`` (see :func:`load_state`)."""
     expect_kind(path, doc, "state")
     top = Fields(path, doc)
     top.reject_unknown({"chain", "q_deg", "description", "name", "base_T_inertial_m"})
-    q_deg = top.array("q_deg", (chain.n_joints,))
-    q = np.radians(q_deg)
-    bad = np.flatnonzero(~chain.within_limits(q))
-    if bad.size:
-        i = int(bad[0])
-        raise top.error("q_deg", f"joint {chain.joint_names[i]} (entry {i}) = {q_deg[i]:g} deg is "
-                                 f"outside its limits {math.degrees(chain.q_min_rad[i]):g} .. "
-                                 f"{math.degrees(chain.q_max_rad[i]):g} deg")
+    q = joint_angles(top, "q_deg", chain)
     return q
 
 

@@ -32,7 +32,7 @@ from ..model.result import Result
 from ..ik.nearest import nearest_solution
 from ..ik.solve import IKResult, check_options, default_compiled, result_at, solve_fitness
 from ..model.cases import (Case, base_pose_from_document, case_from_document, chain_file,
-                           state_from_document)
+                           joint_angles, state_from_document)
 from ..model.chain import Chain, load_chain
 from ..model import bounds
 from ..model.files import Fields, InputError, printable, read_document, resolve_file
@@ -193,14 +193,7 @@ def _plan_endpoint(path: Path, doc: dict, chain: Chain, margin_m: float) -> tupl
     if list(names) != list(chain.joint_names):
         raise InputError(path, "joint_names", f"the plan was made on a chain with other joints than "
                                               f"{chain.name}'s ({len(names)} joints)")
-    goal = Fields(path, doc["goal"], "goal")
-    q_deg = goal.array("q_deg", (chain.n_joints,))
-    q = np.radians(q_deg)
-    bad = np.flatnonzero(~chain.within_limits(q))
-    if bad.size:
-        i = int(bad[0])
-        raise goal.error("q_deg", f"joint {chain.joint_names[i]} = {q_deg[i]:g} deg is outside its "
-                                  "limits")
+    q = joint_angles(Fields(path, doc["goal"], "goal"), "q_deg", chain)
     _check_state(chain, q, path, "start", margin_m, field="goal.q_deg")
     name = doc["goal"].get("name") if isinstance(doc["goal"].get("name"), str) else path.parent.name
     return q, Endpoint(name=name, kind="plan", source=str(path), q_rad=q)
