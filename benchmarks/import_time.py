@@ -43,6 +43,9 @@ FLOOR = 'python -c "import casadi"'
 def run_once(tree: Path, args: list[str], pycache: str) -> tuple[float, float]:
     """(wall, CPU) seconds of one process; CPU = user + system time of the child."""
     env = {**os.environ, "PYTHONPATH": str(tree), "PYTHONPYCACHEPREFIX": pycache}
+    # with PYTHONDONTWRITEBYTECODE the prefix stays empty and every process compiles the whole
+    # standard library from source (measured: --help 0.34 s instead of 0.10 s)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, *args], cwd=tree, env=env, capture_output=True)
