@@ -158,6 +158,12 @@ class Kinematics:
                             - radii[pairs[p][0]] - radii[pairs[p][1]] for p in self.moving])
 
     @functools.cached_property
+    def clearance_moving_function(self) -> ca.Function:
+        """``q_rad`` → :attr:`clearance_moving` (m): the clearances every path constraint and
+        the batched motion check evaluate."""
+        return ca.Function("clearance_moving", [self.q], [self.clearance_moving])
+
+    @functools.cached_property
     def poses_function(self) -> ca.Function:
         """``q_rad`` → the 4 x (4·n_modules) row of module poses in Σ_b."""
         return ca.Function("module_poses", [self.q], [ca.horzcat(*self.frames)], ["q_rad"],

@@ -40,6 +40,7 @@ from ..model.chain import Chain
 from ..model.dynamics import dynamics, mass_properties
 from ..model.kinematics import kinematics, module_poses
 from .motion_check import check_path
+from .pathopt import initial_guesses
 
 __all__ = ["BasePoses", "base_poses", "free_floating_report", "target_attitude", "attitude_path",
            "AttitudePathResult", "rotation_angle_deg", "quaternions_wxyz", "BASE_ATTITUDE_MODES",
@@ -278,7 +279,7 @@ def _attitude_problem(chain: Chain, n_knots: int, margin_m: float, steps: int, p
                       options: tuple):
     n = chain.n_joints
     kin = kinematics(chain)
-    clear = ca.Function("clearance", [kin.q], [kin.clearance_moving])
+    clear = kin.clearance_moving_function
     seg = _segment_function(chain, steps)
     Q = ca.MX.sym("Q", n, n_knots)
     p = ca.MX.sym("p", 2 * n + 8)               # q0, q1, start quaternion, goal quaternion
@@ -323,18 +324,6 @@ class AttitudePathResult(OptimizeResult):
     them, certified collision-free (``check``); ``attitude_error_deg``: the optimisation's own
     final attitude error (RK4 along the segments); ``knots``; ``attempts`` (per attempt: knots,
     initial guess, IPOPT status, attitude error, certified); ``time_s``; ``message``."""
-
-
-def _guesses(chain, q0, q1, n_knots, rng, n_random):
-    s = np.linspace(0, 1, n_knots + 2)[1:-1, None]
-    straight = q0 + s * (q1 - q0)
-    out = [("straight", straight)]
-    lo, hi = chain.q_min_rad, chain.q_max_rad
-    for r in range(n_random):
-        via = lo + (hi - lo) * rng.random(lo.size)
-        bump = 0.5 * np.sin(np.pi * s)
-        out.append((f"bent {r + 1}", np.clip(straight + bump * (via - (q0 + q1) / 2), lo, hi)))
-    return out
 
 
 def _quat(R: np.ndarray) -> np.ndarray:
@@ -391,7 +380,8 @@ def attitude_path(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray,
     for n_knots in knot_counts:
         solver, final, lbx, ubx, lbg, ubg = _attitude_problem(
             chain, n_knots, float(margin_m), int(steps), int(clearance_points), options)
-        for name, guess in _guesses(chain, q0, q1, n_knots, rng, n_random):
+        for name, guess in initial_guesses(chain, q0, q1, n_knots, rng, n_random,
+                                           bump_scale=0.5):
             nodes0 = np.vstack([q0, guess, q1])
             x = np.r_[guess.ravel(), (np.abs(np.diff(nodes0, axis=0)) + 1e-3).ravel()]
             p_here = np.r_[q0, q1, quat0, quat0]

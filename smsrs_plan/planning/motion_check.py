@@ -180,7 +180,7 @@ class BatchClearance:
 
     def __init__(self, chain: Chain):
         kin = kinematics(chain)
-        fun = ca.Function("clearance_moving", [kin.q], [kin.clearance_moving])
+        fun = kin.clearance_moving_function
         self.single = compile_function(fun) or fun
         self._maps: dict[int, ca.Function] = {}
         self.moving = kin.moving

@@ -56,7 +56,7 @@ class PathResult(Result):
 def _path_problem(chain: Chain, n_knots: int, clearance_m: float, options: tuple, expand: bool = False):
     n = chain.n_joints
     kin = kinematics(chain)
-    clear = ca.Function("clearance", [kin.q], [kin.clearance_moving])
+    clear = kin.clearance_moving_function
     L = kin.lipschitz[kin.moving]
     Q = ca.MX.sym("Q", n, n_knots)
     W = ca.MX.sym("W", n, n_knots + 1)
@@ -77,8 +77,12 @@ def _path_problem(chain: Chain, n_knots: int, clearance_m: float, options: tuple
     return solver, lbx, ubx, lbg
 
 
-def _initial_guesses(chain: Chain, q0: np.ndarray, q1: np.ndarray, n_knots: int,
-                     rng: np.random.Generator, n_random: int) -> list[tuple[str, np.ndarray]]:
+def initial_guesses(chain: Chain, q0: np.ndarray, q1: np.ndarray, n_knots: int,
+                    rng: np.random.Generator, n_random: int,
+                    bump_scale: float = 1.0) -> list[tuple[str, np.ndarray]]:
+    """Knot guesses (n_knots, n_joints), rad: the straight line from ``q0`` to ``q1``, then
+    ``n_random`` lines bent towards random configurations by a sine bump of height
+    ``bump_scale`` (zero at both ends), clipped to the limits."""
     s = np.linspace(0, 1, n_knots + 2)[1:-1, None]
     straight = q0 + s * (q1 - q0)
     guesses = [("straight", straight)]
@@ -86,7 +90,7 @@ def _initial_guesses(chain: Chain, q0: np.ndarray, q1: np.ndarray, n_knots: int,
     for r in range(n_random):
         # the straight line bent through a random configuration (a smooth bump, zero at both ends)
         via = lo + (hi - lo) * rng.random(lo.size)
-        bump = np.sin(np.pi * s)
+        bump = bump_scale * np.sin(np.pi * s)  # × 1.0 is exact: the default path is unchanged
         guesses.append((f"bent {r + 1}", np.clip(straight + bump * (via - (q0 + q1) / 2), lo, hi)))
     return guesses
 
@@ -125,7 +129,7 @@ def find_path(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *,
     for n_knots in knot_counts:
         solver, lbx, ubx, lbg = _path_problem(chain, n_knots,
                                               float(clearance_m + clearance_margin_m), options)
-        for name, guess in _initial_guesses(chain, q0, q1, n_knots, rng, n_random):
+        for name, guess in initial_guesses(chain, q0, q1, n_knots, rng, n_random):
             nodes = np.vstack([q0, guess, q1])
             w0 = np.abs(np.diff(nodes, axis=0)) + 1e-3
             x0 = np.r_[guess.ravel(), w0.ravel()]  # column-major vec of (n, K) = row-major of (K, n)
