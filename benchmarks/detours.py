@@ -44,6 +44,7 @@ from machine import describe_machine  # noqa: E402
 from smsrs_plan import load_chain, plan  # noqa: E402
 from smsrs_plan.model.kinematics import pair_clearances_m  # noqa: E402
 from smsrs_plan.planning.motion_check import batch_clearance, check_path, check_segment  # noqa: E402
+from smsrs_plan.planning.detour import joint_space  # noqa: E402
 from smsrs_plan.planning.pathopt import find_path  # noqa: E402
 
 
@@ -70,17 +71,12 @@ def colliding_pairs(chain, n_pairs: int, seed: int, min_gap_m: float):
 
 def ompl_plain(chain, q0, q1, planner: str, time_limit_s: float, seed: int, clearance_m=1e-3):
     """OMPL as it comes: a state validity checker only (the project's compiled clearance)."""
-    from ompl import base as ob, geometric as og, util as ou
+    from ompl import geometric as og, util as ou
     ou.setLogLevel(ou.LogLevel.LOG_NONE)
     ou.RNG.setSeed(seed + 1)
     clear = batch_clearance(chain)
     n = chain.n_joints
-    space = ob.RealVectorStateSpace(n)
-    b = ob.RealVectorBounds(n)
-    for k in range(n):
-        b.setLow(k, float(chain.q_min_rad[k]))
-        b.setHigh(k, float(chain.q_max_rad[k]))
-    space.setBounds(b)
+    space = joint_space(chain)
     count = [0]
 
     def valid(s) -> bool:

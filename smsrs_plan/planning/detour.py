@@ -36,8 +36,8 @@ from ..model.result import Result
 from ..model.chain import Chain
 from .motion_check import BatchClearance, batch_clearance, check_path
 
-__all__ = ["DetourResult", "find_detour", "certify_segment", "straighten_joints", "PLANNERS",
-           "DETOUR_TIME_S"]
+__all__ = ["DetourResult", "find_detour", "joint_space", "certify_segment", "straighten_joints",
+           "PLANNERS", "DETOUR_TIME_S"]
 
 PLANNERS = ("RRTConnect", "BKPIECE1", "KPIECE1", "RRT", "PRM", "LBKPIECE1")
 DETOUR_TIME_S = 5.0  # default planning time limit (s); a path that exists is found in far less
@@ -131,6 +131,20 @@ def _ompl():
     return ob, og, ou
 
 
+def joint_space(chain: Chain):
+    """OMPL's state space of the chain's joint vector: the box of its joint limits (rad)."""
+    from ompl import base as ob
+
+    n = chain.n_joints
+    space = ob.RealVectorStateSpace(n)
+    bounds = ob.RealVectorBounds(n)
+    for k in range(n):
+        bounds.setLow(k, float(chain.q_min_rad[k]))
+        bounds.setHigh(k, float(chain.q_max_rad[k]))
+    space.setBounds(bounds)
+    return space
+
+
 def find_detour(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *,
                 clearance_m: float = 1e-3, planner: str = "RRTConnect", time_limit_s: float | None = None,
                 simplify: bool = True, seed: int = 0, clearance_margin_m: float = 0.0) -> DetourResult:
@@ -157,12 +171,7 @@ def find_detour(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *
     gap = float(ends.min()) - margin
     clearance_m = margin + (min(float(clearance_m), gap / 4) if gap > 0 else float(clearance_m))
 
-    space = ob.RealVectorStateSpace(n)
-    bounds = ob.RealVectorBounds(n)
-    for k in range(n):
-        bounds.setLow(k, float(chain.q_min_rad[k]))
-        bounds.setHigh(k, float(chain.q_max_rad[k]))
-    space.setBounds(bounds)
+    space = joint_space(chain)
     si = ob.SpaceInformation(space)
     counts = {"state": 0, "motion": 0}
 
