@@ -116,6 +116,14 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
         if f < best_f:
             best_q, best_f = q, f
 
+    def polished(q: np.ndarray, **options) -> None:
+        """Polish ``q`` (its later stages skipped once the exact-position stage converged)."""
+        nonlocal iterations
+        res = polish(fitness, q, ftol=ftol, epigraph_after_exact=False, **options)
+        stages.append(res.stages)
+        iterations += sum(s["iterations"] for s in res.stages)
+        consider(res.x, res.fun)
+
     guess = None if x0 is None else np.clip(np.asarray(x0, float), lo, hi)
     lm, colliding = _levenberg_stage(fitness, seed, ftol, lm_starts, lm_probe,
                                      None if time_budget_s is None else t0 + time_budget_s,
@@ -135,11 +143,7 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
         log.append({"least_squares": info["objective"], "fitness": fitness(q),
                     "iterations": info["iterations"], "restart": False, "stage": "lm_colliding"})
         if best_f > ftol and info["objective"] < ZERO_RESIDUAL:
-            res = polish(fitness, q, ftol=ftol, ipopt_options=ipopt_options,
-                         epigraph_after_exact=False)
-            stages.append(res.stages)
-            iterations += sum(s["iterations"] for s in res.stages)
-            consider(res.x, res.fun)
+            polished(q, ipopt_options=ipopt_options)
         if best_f <= ftol:
             return MultistartResult(x=best_q, fun=best_f, nstarts=len(log), screen=log,
                                     polish_stages=stages, ipopt_iterations=iterations,
@@ -169,11 +173,7 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
             message = "fitness tolerance reached"
             break
         if info["objective"] < ZERO_RESIDUAL:
-            res = polish(fitness, q, ftol=ftol, ipopt_options=ipopt_options,
-                         epigraph_after_exact=False)
-            stages.append(res.stages)
-            iterations += sum(s["iterations"] for s in res.stages)
-            consider(res.x, res.fun)
+            polished(q, ipopt_options=ipopt_options)
             if best_f <= ftol:
                 message = "fitness tolerance reached"
                 break
@@ -191,12 +191,8 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
     if best_f > ftol:
         candidates = screened + ([best_ls] if best_ls is not None else [])
         for q in _distinct_basins(candidates, n_candidates, confirm_rtol):
-            res = polish(fitness, q, ftol=ftol, ipopt_options={**POLISH_OPTIONS,
-                                                               **(ipopt_options or {})},
-                         epigraph_after_exact=False, least_squares_first=False)
-            stages.append(res.stages)
-            iterations += sum(s["iterations"] for s in res.stages)
-            consider(res.x, res.fun)
+            polished(q, ipopt_options={**POLISH_OPTIONS, **(ipopt_options or {})},
+                     least_squares_first=False)
             if best_f <= ftol:
                 break
     return MultistartResult(x=best_q, fun=best_f, nstarts=len(log), screen=log,
