@@ -344,19 +344,24 @@ def _result(fitness: Fitness, q: np.ndarray, *, reached_tol: float, **extra) -> 
 
 def _active_joint_limits(chain: Chain, q: np.ndarray) -> list[dict]:
     """Joints within AT_LIMIT_TOL_RAD of a limit: name, which limit, angle in degrees."""
+    q = np.asarray(q, dtype=float)
+    at_min = np.abs(q - chain.q_min_rad) <= AT_LIMIT_TOL_RAD
+    at_max = np.abs(q - chain.q_max_rad) <= AT_LIMIT_TOL_RAD
     out = []
-    for name, value, lo, hi in zip(chain.joint_names, q, chain.q_min_rad, chain.q_max_rad):
-        for bound, limit in (("min", lo), ("max", hi)):
-            if abs(value - limit) <= AT_LIMIT_TOL_RAD:
-                out.append({"joint": name, "limit": bound, "q_deg": math.degrees(value)})
+    for k in np.flatnonzero(at_min | at_max):  # usually none: no Python loop over the joints
+        for bound, hit in (("min", at_min[k]), ("max", at_max[k])):
+            if hit:
+                out.append({"joint": chain.joint_names[k], "limit": bound,
+                            "q_deg": math.degrees(q[k])})
     return out
 
 
 def _contacts(fitness: Fitness, clearance_m: np.ndarray) -> list[dict]:
     """Module pairs whose bounding spheres touch (gap < CONTACT_TOL_M) or overlap."""
     names = fitness.chain.module_names
-    return [{"modules": [names[i], names[j]], "clearance_m": float(c)}
-            for (i, j), c in zip(fitness.model.module_pairs, clearance_m) if c < CONTACT_TOL_M]
+    pairs = fitness.model.module_pairs
+    return [{"modules": [names[pairs[k][0]], names[pairs[k][1]]], "clearance_m": float(clearance_m[k])}
+            for k in np.flatnonzero(clearance_m < CONTACT_TOL_M)]
 
 
 def describe(res: IKResult) -> str:

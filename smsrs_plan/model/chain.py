@@ -114,6 +114,19 @@ class Chain:
     # Derived values are computed once per chain (the solvers read them in their inner loops);
     # the arrays are read-only, so no caller can change the chain through them.
 
+    def __hash__(self) -> int:
+        """The dataclass's hash of the fields, computed once: every cache of the solvers keys
+        on the chain, and its rows and modules hash deeply (measured ~30 us a hash, several
+        per solve). Not pickled: string hashes differ between processes."""
+        value = self.__dict__.get("_hash")
+        if value is None:
+            value = hash((self.name, self.source, self.rows_a, self.rows_b, self.modules))
+            self.__dict__["_hash"] = value
+        return value
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "_hash"}
+
     @functools.cached_property
     def joint_rows(self) -> tuple[Row, ...]:
         return tuple(r for r in self.rows_a + self.rows_b if not r.fixed)

@@ -31,7 +31,7 @@ from .bounds import check_q
 from .cases import Case, Pair
 from .chain import Chain, load_chain
 from .compiled import compile_function
-from .kinematics import Kinematics, kinematics, module_poses
+from .kinematics import Kinematics, PointCall, kinematics, module_poses
 
 __all__ = ["COLLISION_PENALTY", "TARGET_SIZE", "Fitness", "build_fitness", "SymbolicModel",
            "symbolic_model", "pose_weight", "attitude_weight", "pair_errors", "pair_terms",
@@ -172,6 +172,13 @@ def _fitness_functions(model: SymbolicModel) -> tuple[ca.Function, ca.Function]:
     return full, scalar
 
 
+@functools.lru_cache(maxsize=64)
+def _point_calls(model: SymbolicModel) -> tuple[PointCall, PointCall]:
+    """The two fitness functions of :func:`_fitness_functions` through their buffers."""
+    full, scalar = _fitness_functions(model)
+    return PointCall(full), PointCall(scalar)
+
+
 def target_vector(pairs: list[Pair]) -> np.ndarray:
     """The parameter vector of the desired relative poses (row-major R, then p, per pair)."""
     return np.concatenate([np.r_[p.T_desired[:3, :3].ravel(), p.T_desired[:3, 3]] for p in pairs])
@@ -220,12 +227,12 @@ class Fitness:
     def __call__(self, q_rad: np.ndarray) -> float:
         q = check_q(q_rad, self.n_joints)
         self.evaluations += 1
-        return float(_fitness_functions(self.model)[1](q, self.target))
+        return float(_point_calls(self.model)[1](q, self.target)[0][0])
 
     def terms(self, q_rad: np.ndarray) -> tuple[float, float, float]:
         """(f, f_pose, f_ca) at one point; not counted as an evaluation."""
-        f, fp, fc = _fitness_functions(self.model)[0](check_q(q_rad, self.n_joints), self.target)
-        return float(f), float(fp), float(fc)
+        f, fp, fc = _point_calls(self.model)[0](check_q(q_rad, self.n_joints), self.target)
+        return float(f[0]), float(fp[0]), float(fc[0])
 
     def batch(self, Q_rad: np.ndarray) -> np.ndarray:
         Q = check_q(Q_rad, self.n_joints, "Q_rad", batch=True, finite=False)
@@ -242,8 +249,8 @@ class Fitness:
 
     def clearances_m(self, q_rad: np.ndarray) -> np.ndarray:
         """Surface gap of every module pair (``model.module_pairs`` order), metres; < 0 overlaps."""
-        d2 = self.model.kin.sq_distance_function(check_q(q_rad, self.n_joints))
-        return np.sqrt(np.array(d2).ravel()) - self.model.min_distance
+        d2 = self.model.kin.sq_distance_call(check_q(q_rad, self.n_joints))[0]
+        return np.sqrt(d2) - self.model.min_distance
 
 
 def _evaluate(mapped: tuple, Q: np.ndarray, target: np.ndarray, n: int) -> np.ndarray:
@@ -304,17 +311,20 @@ def build_fitness(case: Case, chain: Chain | None = None, *, compiled: bool = Tr
 
 
 @functools.lru_cache(maxsize=64)
-def _pair_terms_function(model: SymbolicModel) -> ca.Function:
+def _pair_terms_function(model: SymbolicModel) -> PointCall:
     terms = [model.pair_fitness(ca.sqrt(model.sq_position[k]) / model.position_scale[k],
                                 ca.sqrt(model.sq_attitude[k]) / model.attitude_scale[k])
              for k in range(len(model.pair_modules))]
-    return ca.Function("pair_terms", [model.q, model.target], [ca.vertcat(*terms)])
+    return PointCall(ca.Function("pair_terms", [model.q, model.target],
+                                 [ca.densify(ca.vertcat(*terms))]))
 
 
 def pair_terms(fitness: Fitness, q_rad: np.ndarray) -> np.ndarray:
     """Each task pair's term of f_pose (Eq. 7 or 9) at ``q_rad``, in ``fitness.pairs`` order."""
-    return np.array(_pair_terms_function(fitness.model)(np.asarray(q_rad, float),
-                                                        fitness.target)).ravel()
+    q = np.asarray(q_rad, float).reshape(-1)
+    if q.size != fitness.n_joints:
+        raise ValueError(f"q_rad must have {fitness.n_joints} entries, not {q.size}")
+    return _pair_terms_function(fitness.model)(q, fitness.target)[0]
 
 
 def pair_errors(fitness: Fitness, q_rad: np.ndarray) -> list[dict]:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 from dataclasses import dataclass
 
 import casadi as ca
@@ -25,7 +26,42 @@ import numpy as np
 from .chain import Chain, Row, dh_transform
 
 __all__ = ["Kinematics", "kinematics", "module_pairs", "module_poses", "pair_clearances_m", "pair_index",
-           "lipschitz_matrix", "joints_between"]
+           "lipschitz_matrix", "joints_between", "PointCall"]
+
+
+class PointCall:
+    """A CasADi function of one point called through its buffer: numpy in, numpy out, no DM
+    conversion (measured: the ~1000-instruction fitness 50-60 us a call through
+    ``Function.__call__``, ~6 us this way; the values are the same: it is the same evaluation).
+
+    ``call(*args)`` copies the arguments (flattened, float) into the buffer, runs the function
+    and returns a copy of every output, flattened column-major (CasADi's order). The function's
+    inputs and outputs must be dense. A lock keeps concurrent calls from sharing the buffer.
+    """
+
+    def __init__(self, fun: ca.Function):
+        for i in range(fun.n_out()):
+            if not fun.sparsity_out(i).is_dense():
+                raise ValueError(f"{fun.name()}: output {i} is not dense")
+        for i in range(fun.n_in()):
+            if not fun.sparsity_in(i).is_dense():
+                raise ValueError(f"{fun.name()}: input {i} is not dense")
+        self.fun = fun
+        self.args = [np.zeros(fun.nnz_in(i)) for i in range(fun.n_in())]
+        self.outs = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
+        self.buffer, self.run = fun.buffer()
+        for i, a in enumerate(self.args):
+            self.buffer.set_arg(i, memoryview(a))
+        for i, o in enumerate(self.outs):
+            self.buffer.set_res(i, memoryview(o))
+        self.lock = threading.Lock()
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        with self.lock:
+            for buf, a in zip(self.args, args, strict=True):
+                buf[:] = np.ravel(a)
+            self.run()
+            return [o.copy() for o in self.outs]
 
 
 def module_pairs(chain: Chain) -> list[tuple[int, int]]:
@@ -166,7 +202,7 @@ class Kinematics:
     @functools.cached_property
     def poses_function(self) -> ca.Function:
         """``q_rad`` → the 4 x (4·n_modules) row of module poses in Σ_b."""
-        return ca.Function("module_poses", [self.q], [ca.horzcat(*self.frames)], ["q_rad"],
+        return ca.Function("module_poses", [self.q], [ca.densify(ca.horzcat(*self.frames))], ["q_rad"],
                            ["T_base"])
 
     @functools.cached_property
@@ -176,7 +212,17 @@ class Kinematics:
 
     @functools.cached_property
     def sq_distance_function(self) -> ca.Function:
-        return ca.Function("sq_distance", [self.q], [self.sq_distance])
+        return ca.Function("sq_distance", [self.q], [ca.densify(self.sq_distance)])
+
+    @functools.cached_property
+    def poses_call(self) -> PointCall:
+        """:attr:`poses_function` through its buffer (:class:`PointCall`)."""
+        return PointCall(self.poses_function)
+
+    @functools.cached_property
+    def sq_distance_call(self) -> PointCall:
+        """:attr:`sq_distance_function` through its buffer (:class:`PointCall`)."""
+        return PointCall(self.sq_distance_function)
 
 
 @functools.lru_cache(maxsize=32)
@@ -198,8 +244,8 @@ def module_poses(chain: Chain, q_rad: np.ndarray) -> np.ndarray:
     q = np.asarray(q_rad, dtype=float).reshape(-1)
     if q.size != chain.n_joints:
         raise ValueError(f"q_rad must have {chain.n_joints} entries, not {q.size}")
-    T = np.array(kinematics(chain).poses_function(q))
-    return T.reshape(4, len(chain.modules), 4).transpose(1, 0, 2)
+    T = kinematics(chain).poses_call(q)[0]  # the 4 x 4n matrix, column-major
+    return T.reshape(len(chain.modules), 4, 4).transpose(0, 2, 1)
 
 
 @functools.lru_cache(maxsize=32)

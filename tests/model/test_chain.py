@@ -131,3 +131,12 @@ def test_bad_chain_row(tmp_path):
                     'a_m = 0\nd_m = 0\n')
     with pytest.raises(InputError, match=r"side_a\[0\]\.d_m: must be a number"):
         load_chain(path)
+
+
+def test_hash_is_the_fields_hash_computed_once_and_not_pickled(chain):
+    import pickle
+
+    expected = hash((chain.name, chain.source, chain.rows_a, chain.rows_b, chain.modules))
+    assert hash(chain) == expected and hash(chain) == expected
+    assert "_hash" not in pickle.loads(pickle.dumps(chain)).__dict__
+    assert {chain: 1}[chain] == 1

@@ -67,3 +67,44 @@ def test_pairs_and_clearances_shapes(chain):
     assert pair_clearances_m(chain, np.zeros((3, 24))).shape == (3, 36)
     with pytest.raises(ValueError, match="24 entries"):
         module_poses(chain, np.zeros(23))
+
+
+def test_point_calls_give_the_casadi_call_values_bit_for_bit(chain):
+    """The buffer calls (PointCall) behind module_poses, the fitness and the clearances evaluate
+    the same functions as Function.__call__: the same numbers, exactly."""
+    import warnings
+
+    from smsrs_plan import load_case
+    from smsrs_plan.model.fitness import _fitness_functions, build_fitness, pair_terms
+
+    kin = kinematics(chain)
+    rng = np.random.default_rng(4)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fitness = build_fitness(load_case("case3"), chain, compiled=False)
+    full, scalar = _fitness_functions(fitness.model)
+    for _ in range(20):
+        q = chain.q_min_rad + (chain.q_max_rad - chain.q_min_rad) * rng.random(chain.n_joints)
+        T = np.array(kin.poses_function(q)).reshape(4, len(chain.modules), 4).transpose(1, 0, 2)
+        assert np.array_equal(module_poses(chain, q), T)
+        d2 = np.array(kin.sq_distance_function(q)).ravel()
+        assert np.array_equal(fitness.clearances_m(q), np.sqrt(d2) - kin.min_distance_m)
+        assert fitness(q) == float(scalar(q, fitness.target))
+        assert fitness.terms(q) == tuple(float(v) for v in full(q, fitness.target))
+        assert pair_terms(fitness, q).shape == (len(fitness.pairs),)
+    with pytest.raises(ValueError, match="24 entries"):
+        module_poses(chain, np.zeros(23))
+    with pytest.raises(ValueError, match="entries"):
+        pair_terms(fitness, np.zeros(23))
+
+
+def test_point_call_rejects_sparse_outputs():
+    import casadi as ca
+
+    from smsrs_plan.model.kinematics import PointCall
+
+    x = ca.SX.sym("x", 2)
+    with pytest.raises(ValueError, match="not dense"):
+        PointCall(ca.Function("f", [x], [ca.vertcat(x[0], ca.SX(1, 1))]))
+    call = PointCall(ca.Function("g", [x], [ca.densify(ca.vertcat(x[0] * 2, x[1] + 1))]))
+    assert call(np.array([1.0, 2.0]))[0].tolist() == [2.0, 3.0]
