@@ -47,8 +47,8 @@ import functools
 import casadi as ca
 import numpy as np
 
-from ..model.compiled import compile_function
-from ..model.fitness import Fitness, SymbolicModel
+from ..model.compiled import WhenCached, compile_function
+from ..model.fitness import WHEN_CACHED, Fitness, SymbolicModel
 from .nlp import scored_terms
 
 __all__ = ["residual_jacobian", "task_rows", "levenberg_marquardt", "LM_MAX_ITER", "STALL_RATIO",
@@ -82,19 +82,34 @@ def _residual(model: SymbolicModel, collisions: bool = True) -> tuple[ca.SX, int
 
 
 @functools.lru_cache(maxsize=64)
-def residual_jacobian(model: SymbolicModel, compiled: bool = True,
+def _vm_function(model: SymbolicModel, collisions: bool) -> ca.Function:
+    r, _ = _residual(model, collisions)
+    J = ca.densify(ca.jacobian(r, model.q))
+    name = f"smsrs_lm_{len(model.pair_modules)}_{model.kind}{'_collisions' if collisions else ''}"
+    return ca.Function(name, [model.q, model.target], [r, J], ["q_rad", "target"], ["r", "J"])
+
+
+@functools.lru_cache(maxsize=64)
+def _compiled_function(model: SymbolicModel, collisions: bool) -> ca.Function:
+    return compile_function(_vm_function(model, collisions)) or _vm_function(model, collisions)
+
+
+@functools.lru_cache(maxsize=64)
+def _when_cached(model: SymbolicModel, collisions: bool) -> WhenCached:
+    return WhenCached(_vm_function(model, collisions))
+
+
+def residual_jacobian(model: SymbolicModel, compiled: bool | str = True,
                       collisions: bool = True) -> ca.Function:
     """``(q_rad, target) → (r, J)``: the residual and its exact Jacobian (dense); the first
     :func:`task_rows` rows are the task's, the others the collision hinges (m).
 
-    Compiled C when ``compiled`` and a compiler is there (else the CasADi virtual machine)."""
-    r, _ = _residual(model, collisions)
-    J = ca.densify(ca.jacobian(r, model.q))
-    name = f"smsrs_lm_{len(model.pair_modules)}_{model.kind}{'_collisions' if collisions else ''}"
-    fun = ca.Function(name, [model.q, model.target], [r, J], ["q_rad", "target"], ["r", "J"])
-    if compiled:
-        return compile_function(fun) or fun
-    return fun
+    Compiled C when ``compiled`` and a compiler is there (else the CasADi virtual machine);
+    ``compiled=WHEN_CACHED``: compiled C if its library is already cached, else the virtual
+    machine (the same values bit for bit; no compiler run)."""
+    if compiled == WHEN_CACHED:
+        return _when_cached(model, collisions).function()
+    return _compiled_function(model, collisions) if compiled else _vm_function(model, collisions)
 
 
 def task_rows(model: SymbolicModel) -> int:
@@ -126,18 +141,18 @@ class _Evaluator:
 
 
 @functools.lru_cache(maxsize=64)
-def _evaluator(model: SymbolicModel, compiled: bool, collisions: bool, target: bytes) -> _Evaluator:
-    return _Evaluator(residual_jacobian(model, compiled, collisions), np.frombuffer(target))
+def _evaluator(fun: ca.Function, target: bytes) -> _Evaluator:
+    return _Evaluator(fun, np.frombuffer(target))
 
 
-def evaluator(fitness: Fitness, compiled: bool = True, collisions: bool = True) -> _Evaluator:
-    """The residual/Jacobian evaluator of ``fitness``'s task (cached per model and target)."""
-    return _evaluator(fitness.model, compiled, collisions,
+def evaluator(fitness: Fitness, compiled: bool | str = True, collisions: bool = True) -> _Evaluator:
+    """The residual/Jacobian evaluator of ``fitness``'s task (cached per function and target)."""
+    return _evaluator(residual_jacobian(fitness.model, compiled, collisions),
                       np.ascontiguousarray(fitness.target, float).tobytes())
 
 
 def levenberg_marquardt(fitness: Fitness, q0_rad: np.ndarray, *, max_iter: int = LM_MAX_ITER,
-                        compiled: bool = True, collisions: bool = True) -> tuple[np.ndarray, dict]:
+                        compiled: bool | str = True, collisions: bool = True) -> tuple[np.ndarray, dict]:
     """Levenberg–Marquardt from ``q0_rad`` (clipped to the limits) on the least-squares residual
     (``collisions=False``: the task rows alone, ~2x cheaper per step).
 

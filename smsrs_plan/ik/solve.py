@@ -34,7 +34,7 @@ from ..model.result import Result
 from ..model import bounds
 from ..model.cases import Case, load_case
 from ..model.chain import Chain, load_chain
-from ..model.fitness import Fitness, build_fitness, pair_errors
+from ..model.fitness import WHEN_CACHED, Fitness, build_fitness, pair_errors
 from ..progress import progress
 from ..search.base import time_limit
 from ..search.registry import GLOBAL_METHODS, IK_METHODS as METHODS, label
@@ -143,7 +143,7 @@ def solve_ik(case: Case | str | os.PathLike, chain: Chain | str | os.PathLike | 
              ftol: float = 1e-14, n_polish: int = 6, n_starts: int = 10,
              global_options: dict | None = None, ipopt_options: dict | None = None,
              reached_tol: float = REACHED_TOL, time_budget_s: float | None = None,
-             compiled: bool | None = None, q0: np.ndarray | None = None,
+             compiled: bool | str | None = None, q0: np.ndarray | None = None,
              clearance_margin_m: float = 0.0) -> IKResult:
     """Solve the inverse kinematics of ``case`` on ``chain`` (default: the chain the case names).
 
@@ -166,8 +166,9 @@ def solve_ik(case: Case | str | os.PathLike, chain: Chain | str | os.PathLike | 
         start, the polish takes no new start (the one running finishes, and at least one start
         is polished). A time-limited run depends on the machine's speed. ``"fast"`` ignores
         ``iterations``, ``n_polish``, ``n_starts`` and ``global_options``.
-    compiled : evaluate the batched fitness as compiled C (``model.fitness.build_fitness``);
-        default :func:`default_compiled`.
+    compiled : evaluate the batched fitness (and ``fast``'s Levenberg-Marquardt residual) as
+        compiled C (``model.fitness.build_fitness``; True compiles on first use, then caches on
+        disk; ``"cached"`` uses a cached library only); default :func:`default_compiled`.
     q0 : an initial guess (joint angles, rad, joint-vector order), e.g. the answer of a previous
         solve or the current configuration: ``"fast"`` screens it first, ``"ipopt"`` and
         ``"<global>+ipopt"`` polish it first, a global method alone returns it if its search
@@ -189,12 +190,19 @@ def solve_ik(case: Case | str | os.PathLike, chain: Chain | str | os.PathLike | 
                          time_budget_s=time_budget_s, q0=q0, _t_start=t_start)
 
 
-def default_compiled(method: str) -> bool:
-    """Whether :func:`solve_ik` evaluates the batched fitness as compiled C for ``method``: yes
-    for the global methods, no for ``"fast"`` and ``"ipopt"``, which evaluate about a thousand
-    points (the VM does that in milliseconds; compiling a new task structure takes about half a
-    second, cached on disk afterwards)."""
-    return method not in ("fast", "ipopt")
+def default_compiled(method: str) -> bool | str:
+    """How :func:`solve_ik` evaluates the batched fitness (and ``fast``'s Levenberg-Marquardt
+    residual) for ``method``: compiled C (True) for the global methods; for ``"fast"``
+    :data:`~smsrs_plan.model.fitness.WHEN_CACHED`, compiled C if its library is already in the
+    cache (a ``compiled=True`` run put it there) and the CasADi virtual machine otherwise, never
+    running the compiler: fast evaluates about a thousand points and a few dozen residuals, the
+    VM does that in milliseconds, and compiling a new task structure takes 0.5-8 s (cached on
+    disk afterwards); both give the same values bit for bit, so the answer is the same either
+    way (measured on the peers targets: the cached C makes a solve ~20 % faster). ``"ipopt"``:
+    the virtual machine (False)."""
+    if method == "fast":
+        return WHEN_CACHED
+    return method != "ipopt"
 
 
 def solve_fitness(fitness: Fitness, *, method: str = "fast", seed: int = 0,

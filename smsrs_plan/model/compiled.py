@@ -8,6 +8,12 @@ machine and a second run loads it without compiling. Entries are written atomica
 
 Without a working compiler it returns ``None`` and warns once; callers then keep the CasADi
 virtual machine, which gives the same values.
+
+:class:`WhenCached` never runs the compiler: it is the compiled C of a function as soon as its
+library is in the cache (put there by a ``compiled=True`` run), the virtual machine until then.
+The generated C does the VM's operations in the VM's order and gcc ``-O3`` (no ``-ffast-math``)
+keeps them, so both give the same values bit for bit (tests/model/test_compiled.py): which one
+ran does not change a result.
 """
 
 from __future__ import annotations
@@ -26,7 +32,8 @@ import casadi as ca
 
 from .files import write_atomic
 
-__all__ = ["CACHE_ENV", "CFLAGS", "cache_dir", "compile_function", "compilations"]
+__all__ = ["CACHE_ENV", "CFLAGS", "cache_dir", "compile_function", "compilations", "library_path",
+           "WhenCached"]
 
 CACHE_ENV = "SMSRS_PLAN_CACHE"  # overrides the cache folder
 CFLAGS = ("-O3", "-fPIC", "-shared")
@@ -53,15 +60,24 @@ def _fall_back(reason: str) -> None:
                       "machine (same values, slower)", stacklevel=3)
 
 
-def compile_function(fun: ca.Function) -> ca.Function | None:
-    """``fun`` as compiled C loaded with ``casadi.external``, or ``None`` without a compiler."""
-    name = fun.name()
-    gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+def _source_and_library(fun: ca.Function) -> tuple[str, Path]:
+    gen = ca.CodeGenerator(f"{fun.name()}.c", {"with_header": False})
     gen.add(fun)
     source = gen.dump()
     key = hashlib.sha256("\n".join([source, " ".join(CFLAGS), ca.__version__,
                                     platform.machine()]).encode()).hexdigest()[:20]
-    library = cache_dir() / f"{name}-{key}.so"
+    return source, cache_dir() / f"{fun.name()}-{key}.so"
+
+
+def library_path(fun: ca.Function) -> Path:
+    """Where the compiled C of ``fun`` is cached (generates its C, runs no compiler)."""
+    return _source_and_library(fun)[1]
+
+
+def compile_function(fun: ca.Function) -> ca.Function | None:
+    """``fun`` as compiled C loaded with ``casadi.external``, or ``None`` without a compiler."""
+    name = fun.name()
+    source, library = _source_and_library(fun)
     if not library.exists():
         compiler = shlex.split(os.environ.get("CC") or "gcc")
         if not compiler or shutil.which(compiler[0]) is None:
@@ -79,3 +95,30 @@ def compile_function(fun: ca.Function) -> ca.Function | None:
                 return None
             write_atomic(library, so_file.read_bytes())
     return ca.external(name, str(library))
+
+
+class WhenCached:
+    """``fun`` as compiled C once its library is in the cache, the virtual machine until then;
+    never runs the compiler. :meth:`compiled` looks again (one ``stat``) while it is not there,
+    so a library another process compiles is used from then on. Its C is generated once, here
+    (10-20 ms for the largest function of a solve)."""
+
+    def __init__(self, fun: ca.Function):
+        self.vm = fun
+        self.filename = library_path(fun).name  # in whatever cache_dir() is when looked for
+        self._loaded: ca.Function | None = None
+
+    def compiled(self) -> ca.Function | None:
+        """The compiled function if its library is cached, else None."""
+        if self._loaded is None:
+            library = cache_dir() / self.filename
+            if library.exists():
+                try:
+                    self._loaded = ca.external(self.vm.name(), str(library))
+                except RuntimeError:  # unreadable library: keep the virtual machine
+                    return None
+        return self._loaded
+
+    def function(self) -> ca.Function:
+        """The compiled function if cached, else the virtual machine's."""
+        return self.compiled() or self.vm

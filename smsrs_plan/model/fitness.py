@@ -30,10 +30,10 @@ import numpy as np
 from .bounds import check_q
 from .cases import Case, Pair
 from .chain import Chain, load_chain
-from .compiled import compile_function
+from .compiled import WhenCached, compile_function
 from .kinematics import Kinematics, PointCall, kinematics, module_poses
 
-__all__ = ["COLLISION_PENALTY", "TARGET_SIZE", "Fitness", "build_fitness", "SymbolicModel",
+__all__ = ["COLLISION_PENALTY", "TARGET_SIZE", "WHEN_CACHED", "Fitness", "build_fitness", "SymbolicModel",
            "symbolic_model", "pose_weight", "attitude_weight", "pair_errors", "pair_terms",
            "target_vector", "default_threads"]
 
@@ -43,6 +43,12 @@ THREADS_ENV = "SMSRS_PLAN_THREADS"  # overrides the thread count of the batched 
 MIN_THREADED = 512  # below this many points a batch runs on one thread (measured: starting
                     # the threads costs more than they save on a swarm of 40)
 TARGET_SIZE = 12    # per pair: desired R (9, row-major) and desired p (3)
+WHEN_CACHED = "cached"  # compiled=WHEN_CACHED: compiled C if its library is cached, never compile
+
+
+@functools.cache
+def _cpu_count() -> int:
+    return os.cpu_count() or 1  # measured ~30 us a call (it reads the system): once a process
 
 
 def default_threads() -> int:
@@ -56,7 +62,7 @@ def default_threads() -> int:
         if value < 1:
             raise ValueError(f"{THREADS_ENV} must be at least 1, not {value}")
         return value
-    return os.cpu_count() or 1
+    return _cpu_count()
 
 
 def pose_weight(f_R):
@@ -193,7 +199,9 @@ class Fitness:
 
     With ``compiled`` the batch runs as compiled C (:mod:`smsrs_plan.compiled`, chunks of
     :data:`CHUNK` points mapped over ``threads`` threads, default :func:`default_threads`); without a C compiler, or with
-    ``compiled=False``, on the CasADi virtual machine. Both give the same values. The mapped
+    ``compiled=False``, on the CasADi virtual machine. ``compiled=WHEN_CACHED``: compiled C when
+    its library is already in the cache, else the virtual machine, never running the compiler
+    (:class:`~smsrs_plan.model.compiled.WhenCached`). All give the same values. The mapped
     functions and their buffers are shared per model and batch size: not for concurrent
     ``batch`` calls from several Python threads.
     """
@@ -204,7 +212,7 @@ class Fitness:
     model: SymbolicModel
     target: np.ndarray
     evaluations: int = 0
-    compiled: bool = True
+    compiled: bool | str = True  # True, False or WHEN_CACHED
     threads: int = field(default_factory=default_threads)
 
     @property
@@ -238,7 +246,10 @@ class Fitness:
         Q = check_q(Q_rad, self.n_joints, "Q_rad", batch=True, finite=False)
         n = Q.shape[0]
         self.evaluations += n
-        chunk = compiled_chunk(self.model) if self.compiled else None
+        if self.compiled == WHEN_CACHED:
+            chunk = cached_chunk(self.model).compiled()
+        else:
+            chunk = compiled_chunk(self.model) if self.compiled else None
         if chunk is None:
             return _evaluate(_mapped(self.model, n, self.threads), np.ascontiguousarray(Q),
                              self.target, n)
@@ -271,11 +282,20 @@ def _mapped(model: SymbolicModel, n: int, threads: int) -> tuple:
     return _with_buffer(_fitness_functions(model)[1], n, threads, n)
 
 
+def _chunk_function(model: SymbolicModel) -> ca.Function:
+    return _fitness_functions(model)[1].map("smsrs_fitness_chunk", "serial", CHUNK, [1], [])
+
+
 @functools.lru_cache(maxsize=64)
 def compiled_chunk(model: SymbolicModel) -> ca.Function | None:
     """The fitness of CHUNK points (target shared) as compiled C, or None (no compiler)."""
-    return compile_function(_fitness_functions(model)[1].map("smsrs_fitness_chunk", "serial",
-                                                             CHUNK, [1], []))
+    return compile_function(_chunk_function(model))
+
+
+@functools.lru_cache(maxsize=64)
+def cached_chunk(model: SymbolicModel) -> WhenCached:
+    """The fitness of CHUNK points as compiled C when its library is cached (:class:`WhenCached`)."""
+    return WhenCached(_chunk_function(model))
 
 
 @functools.lru_cache(maxsize=256)
@@ -292,16 +312,19 @@ def _with_buffer(fun: ca.Function, calls: int, threads: int, points: int) -> tup
     return (mapped, *mapped.buffer())
 
 
-def build_fitness(case: Case, chain: Chain | None = None, *, compiled: bool = True,
+def build_fitness(case: Case, chain: Chain | None = None, *, compiled: bool | str = True,
                   clearance_margin_m: float = 0.0) -> Fitness:
     """The fitness of ``case`` on ``chain`` (default: the chain the case names).
 
-    ``compiled``: evaluate ``batch`` as compiled C (compiled on first use, then cached on disk).
+    ``compiled``: evaluate ``batch`` as compiled C (compiled on first use, then cached on disk);
+    :data:`WHEN_CACHED`: compiled C only if already cached, else the CasADi virtual machine.
     ``clearance_margin_m``: the gap (m, ≥ 0) the pairs that move relative to each other must
     keep; closer counts as a collision in f_ca (see the module docstring). 0 is the paper's test.
     """
     if not (math.isfinite(clearance_margin_m) and clearance_margin_m >= 0):
         raise ValueError(f"clearance_margin_m must be a finite number >= 0, not {clearance_margin_m}")
+    if compiled not in (True, False, WHEN_CACHED):
+        raise ValueError(f"compiled must be True, False or {WHEN_CACHED!r}, not {compiled!r}")
     chain = chain or load_chain(case.chain)
     pairs = case.pairs_on(chain)
     index = {name: i for i, name in enumerate(chain.module_names)}

@@ -73,3 +73,58 @@ def test_global_search_is_the_same_on_compiled_and_vm(fresh_cache):
         runs.append(shcp(fit.batch, fit.lower_rad, fit.upper_rad, iterations=80, seed=3))
     assert runs[0].fun == runs[1].fun and runs[0].nfev == runs[1].nfev
     np.testing.assert_array_equal(runs[0].x, runs[1].x)
+
+
+def test_when_cached_uses_a_cached_library_never_compiles_and_gives_the_same_answer(fresh_cache):
+    """fast's default (WHEN_CACHED): the virtual machine while nothing is cached, the compiled C
+    once a compiled=True run cached it, never a compiler run of its own; the same answer bit for
+    bit on all three (the C does the VM's operations in the VM's order)."""
+    from smsrs_plan import load_chain, make_case, module_poses, solve_ik
+    from smsrs_plan.ik import levenberg
+    from smsrs_plan.ik.solve import default_compiled
+    from smsrs_plan.model.fitness import WHEN_CACHED, cached_chunk
+
+    assert default_compiled("fast") == WHEN_CACHED
+    levenberg._when_cached.cache_clear()
+    cached_chunk.cache_clear()
+    chain = load_chain()
+    q = np.radians([10, -20, 30, 40, -50, 25, -15, 35, 45, -30, 20, 10,
+                    -25, 15, 40, -35, 20, 30, -10, 45, -40, 25, 15, -20])
+    T = module_poses(chain, q)
+    case = make_case({"a4": T[chain.module_index("a4")], "b4": T[chain.module_index("b4")]},
+                     chain=chain)
+    fit = build_fitness(case, chain, compiled=WHEN_CACHED)
+    before = compiled.compilations()
+    vm = solve_ik(case, chain, seed=3)
+    assert vm.success and compiled.compilations() == before
+    assert levenberg.residual_jacobian(fit.model, WHEN_CACHED, False).class_name() == "SXFunction"
+    assert cached_chunk(fit.model).compiled() is None
+    built = solve_ik(case, chain, seed=3, compiled=True)  # compiles and caches
+    assert compiled.compilations() > before
+    n = compiled.compilations()
+    again = solve_ik(case, chain, seed=3)
+    assert compiled.compilations() == n
+    assert levenberg.residual_jacobian(fit.model, WHEN_CACHED, False).class_name() != "SXFunction"
+    assert cached_chunk(fit.model).compiled() is not None
+    for res in (built, again):
+        np.testing.assert_array_equal(res.q_rad, vm.q_rad)
+        assert res.fitness == vm.fitness
+    levenberg._when_cached.cache_clear()
+    cached_chunk.cache_clear()
+
+
+def test_lm_residual_and_jacobian_compiled_equal_the_vm_bit_for_bit(fresh_cache):
+    from smsrs_plan.ik.levenberg import residual_jacobian
+
+    fit = build_fitness(load_case("case2"), compiled=False)
+    vm = residual_jacobian(fit.model, False, False)
+    cc = residual_jacobian(fit.model, True, False)
+    assert cc.class_name() != "SXFunction"
+    for q in _population(50, seed=5):
+        for a, b in zip(vm(q, fit.target), cc(q, fit.target)):
+            np.testing.assert_array_equal(np.array(a), np.array(b))
+
+
+def test_build_fitness_rejects_an_unknown_compiled_mode():
+    with pytest.raises(ValueError, match="compiled must be"):
+        build_fitness(load_case("case1"), compiled="sometimes")
