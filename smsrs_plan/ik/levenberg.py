@@ -105,9 +105,14 @@ def residual_jacobian(model: SymbolicModel, compiled: bool | str = True,
     :func:`task_rows` rows are the task's, the others the collision hinges (m).
 
     Compiled C when ``compiled`` and a compiler is there (else the CasADi virtual machine);
-    ``compiled=WHEN_CACHED``: compiled C if its library is already cached, else the virtual
-    machine (the same values bit for bit; no compiler run)."""
+    ``compiled=WHEN_CACHED``: the task rows' function as compiled C if its library is already
+    cached, else the virtual machine (the same values bit for bit; no compiler run); the one
+    with the collision rows stays on the virtual machine there: about one solve in a hundred
+    needs it, for a few steps, and looking for its library costs ~25 ms of code generation
+    (its key is a hash of its C) the first time in a process."""
     if compiled == WHEN_CACHED:
+        if collisions:
+            return _vm_function(model, collisions)
         return _when_cached(model, collisions).function()
     return _compiled_function(model, collisions) if compiled else _vm_function(model, collisions)
 

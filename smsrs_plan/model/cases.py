@@ -25,6 +25,14 @@ __all__ = ["Target", "Case", "Pair", "load_case", "case_from_document", "make_ca
 
 ERROR_KINDS = ("pose", "position", "attitude")
 ORTHO_TOL = 1e-2  # ‖RᵀR − I‖_F up to which a printed rotation is projected onto SO(3)
+_EYE3 = np.eye(3)
+_BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def _bottom_row_ok(row: np.ndarray) -> bool:
+    """``np.allclose(row, [0, 0, 0, 1], atol=1e-9)`` (its rule: ``|a − b| ≤ atol + rtol·|b|``,
+    rtol 1e-5; False for NaN) without its per-call overhead."""
+    return bool(np.all(np.abs(row - _BOTTOM_ROW) <= 1e-9 + 1e-5 * _BOTTOM_ROW))
 
 
 @dataclass(frozen=True)
@@ -76,8 +84,9 @@ def project_rotation(R: np.ndarray, *, source: str = "", where: str = "") -> tup
     Raises when the defect exceeds ORTHO_TOL or det R < 0 (a reflection).
     """
     R = np.asarray(R, dtype=float)
-    defect = float(np.linalg.norm(R.T @ R - np.eye(3)))
-    det = float(np.linalg.det(R))
+    defect = float(np.linalg.norm(R.T @ R - _EYE3))
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)  # (no LU call)
     if det <= 0:
         raise InputError(source, where, f"rotation block has det {det:.3g} <= 0: not a rotation")
     if defect > ORTHO_TOL:
@@ -192,13 +201,16 @@ def make_case(targets: dict[str, np.ndarray], error: str = "pose", *, chain: Cha
             raise ValueError(f"{where} must be a 4x4 pose, not shape {T.shape}")
         if not np.all(np.isfinite(T)):
             raise ValueError(f"{where} must be finite (no NaN or inf)")
-        if not np.allclose(T[3], [0, 0, 0, 1], atol=1e-9):
+        if not _bottom_row_ok(T[3]):
             raise ValueError(f"{where}: bottom row must be 0 0 0 1, not {T[3].tolist()}")
         _check_translation(T, name, where)
         R, _ = project_rotation(T[:3, :3], source=name, where=where)
         T[:3, :3] = R
         items.append(Target(module, T))
-    return _with_pairs(Case(name, name, chain.source, error, tuple(items)), chain)
+    case = Case(name, name, chain.source, error, tuple(items))
+    # the case with its pairs, built directly (dataclasses.replace costs ~0.1 ms)
+    return Case(name, name, chain.source, error, case.targets,
+                pairs=tuple(task_pairs(chain, case)), pairs_chain=chain.source)
 
 
 def _chain_path(chain_ref: str, case_path: Path) -> str:
