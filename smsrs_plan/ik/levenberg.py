@@ -62,6 +62,19 @@ LM_CLEARANCE_M = 1e-3  # the collision rows push every moving pair to at least t
 COST_FLOOR = 1e-30   # rᵀr this low: the paper fitness is ~1e-15, below ftol (1e-14): stop
 
 
+try:  # np.linalg.solve's own kernel: the wrapper's checks and error state cost ~3 of its 8 us
+    from numpy.linalg import _umath_linalg
+
+    def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """``np.linalg.solve(A, b)`` for a float (n, n) ``A`` and (n,) ``b``: the same kernel,
+        the same values (A + μI is positive definite here: never singular)."""
+        return _umath_linalg.solve1(A, b, signature="dd->d")
+
+    _solve(np.eye(2), np.ones(2))
+except (ImportError, AttributeError, TypeError):  # another numpy: its public function
+    _solve = np.linalg.solve
+
+
 def _residual(model: SymbolicModel, collisions: bool = True) -> tuple[ca.SX, int]:
     """(residual, number of task rows): task rows first, then (``collisions``) one collision
     row per moving pair."""
@@ -181,22 +194,26 @@ def levenberg_marquardt(fitness: Fitness, q0_rad: np.ndarray, *, max_iter: int =
     nu = 2.0
     history = [cost]
     evaluations, reason = 1, "max_iter"
+    # which joints sit at a limit: looked at again only when q moves (an accepted step)
+    at_lo, at_hi = q <= lo, q >= hi
+    bounded = bool(at_lo.any() or at_hi.any())
     for _ in range(max_iter):
         if cost <= COST_FLOOR:
             reason = "floor"
             break
         mu = lam * cost + 1e-14 * scale
-        h = np.linalg.solve(A + mu * eye, -g)
-        # joints at a limit that the step pushes outward stay there for this step
-        frozen = ((q <= lo) & (h < 0)) | ((q >= hi) & (h > 0))
-        if frozen.any():
-            free = ~frozen
-            h = np.zeros(n)
-            Af = A[np.ix_(free, free)]
-            h[free] = np.linalg.solve(Af + mu * np.eye(Af.shape[0]), -g[free])
-        q_new = np.clip(q + h, lo, hi)
+        h = _solve(A + mu * eye, -g)
+        if bounded:
+            # joints at a limit that the step pushes outward stay there for this step
+            frozen = (at_lo & (h < 0)) | (at_hi & (h > 0))
+            if frozen.any():
+                free = ~frozen
+                h = np.zeros(n)
+                Af = A[np.ix_(free, free)]
+                h[free] = _solve(Af + mu * np.eye(Af.shape[0]), -g[free])
+        q_new = np.minimum(np.maximum(q + h, lo), hi)  # np.clip, without its overhead
         step = q_new - q
-        if not np.any(step):
+        if not step.any():
             reason = "stalled"
             break
         r_new, J_new = ev(q_new)
@@ -207,6 +224,8 @@ def levenberg_marquardt(fitness: Fitness, q0_rad: np.ndarray, *, max_iter: int =
             rho = (cost - cost_new) / predicted if predicted > 0 else 0.0
             q, r, J, cost = q_new, r_new, J_new, cost_new
             A, g = J.T @ J, J.T @ r
+            at_lo, at_hi = q <= lo, q >= hi
+            bounded = bool(at_lo.any() or at_hi.any())
             lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
             history.append(cost)
