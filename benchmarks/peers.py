@@ -14,8 +14,12 @@ targets), called one after the other per target in a shuffled order (seeded), so
 of a shared machine hits all of them alike; each times its own solve, from the target poses to
 joint angles, including building its problem:
 
-- ``fast``: ``solve_ik(make_case(...), method="fast", seed=i)``, the default (CasADi VM);
-  ``fast-compiled``: the same with ``compiled=True`` (compiled C, built in the warm-up);
+- ``fast``: ``solve_ik(make_case(...), method="fast", seed=i)``, the default (its
+  Levenberg-Marquardt residual and batched fitness as compiled C when their libraries are
+  already in the cache, else the CasADi VM; it never compiles: ``compiled="cached"``);
+  ``fast-vm``: the same with ``compiled=False`` (the CasADi VM: what the default does on a
+  machine whose cache is empty); ``fast-compiled``: ``compiled=True`` (compiled C, built in the
+  warm-up if not cached). All three give the same answers bit for bit;
 - ``drake-snopt-costs``: Drake ``InverseKinematics``, SNOPT, relative position and orientation
   as costs (``AddPositionCost``, ``AddOrientationCost``) and the minimum-distance constraint
   (``AddMinimumDistanceLowerBoundConstraint``, sphere geometry of every module);
@@ -126,7 +130,7 @@ def make_targets(chain, modules, n, seed):
 
 class FastSolver:
     name = "fast"
-    compiled = False
+    compiled = None  # the default: compiled C if cached, else the CasADi VM
 
     def __init__(self, chain, options):
         self.chain = chain
@@ -136,6 +140,11 @@ class FastSolver:
         case = make_case(target["targets"], "pose", chain=self.chain)
         res = solve_ik(case, self.chain, method="fast", seed=seed, compiled=self.compiled)
         return res.q_rad, 1
+
+
+class FastVM(FastSolver):
+    name = "fast-vm"
+    compiled = False  # the CasADi virtual machine, whatever the cache holds
 
 
 class FastCompiled(FastSolver):
@@ -328,7 +337,7 @@ class PinocchioDLS:
         return q, start
 
 
-SOLVERS = {"fast": FastSolver, "fast-compiled": FastCompiled, "drake-snopt-costs": DrakeCosts,
+SOLVERS = {"fast": FastSolver, "fast-vm": FastVM, "fast-compiled": FastCompiled, "drake-snopt-costs": DrakeCosts,
            "drake-snopt-constraints": DrakeConstraints, "pinocchio-dls": PinocchioDLS}
 
 

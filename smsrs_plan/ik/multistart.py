@@ -52,7 +52,7 @@ import numpy as np
 from ..model.result import Result
 
 from ..model.fitness import Fitness, pair_terms
-from .levenberg import levenberg_marquardt
+from .levenberg import levenberg_marquardt, residual_jacobian
 from .polish import least_squares, polish
 
 __all__ = ["MultistartResult", "multistart", "SCREEN_OPTIONS", "POLISH_OPTIONS"]
@@ -212,6 +212,11 @@ def _levenberg_stage(fitness: Fitness, seed: int, ftol: float, lm_starts: int,
     Returns ({"q", "f": best point and paper fitness, "log", "iterations"}, zero-residual
     points whose modules overlap)."""
     rng = np.random.default_rng([seed, 3])
+    if fitness.compiled is not True:
+        # the collision rows' function is built with the task rows' one, in the first solve of
+        # a task structure (~7 ms, once a process; cached), not in the first solve that meets
+        # the task with overlapping modules (measured: that solve took 7-9 ms instead of ~1.5)
+        residual_jacobian(fitness.model, fitness.compiled, True)
     best_q, best_f, log, colliding, total = None, math.inf, [], [], 0
     residual_starts = 0
     starts = _starts(fitness, rng, LM_POOL, min_distance_rad, uniform_every=False)
