@@ -13,11 +13,13 @@ overlapping modules goes on from there with the collision rows. Its Jacobian com
 CasADi's algorithmic differentiation of the one symbolic chain (:mod:`smsrs_plan.model.kinematics`,
 through :class:`~smsrs_plan.model.fitness.SymbolicModel`); the targets are a parameter, so the
 function is built once per chain and task structure (a few ms) and called through a CasADi
-buffer (no conversion per call). It runs on the CasADi virtual machine unless the fitness is
-compiled (``solve_ik(..., compiled=True)``): then it is compiled C (:mod:`smsrs_plan.model.compiled`,
-cached on disk). Measured: one residual-and-Jacobian call 71 us on the VM, 4 us compiled with
-``-O3``, but gcc takes 1.5-8 s per new task structure, so the default stays the VM (a solve
-costs ~10-15 % more on it, benchmarks/peers.py).
+buffer (no conversion per call). It is compiled C (:mod:`smsrs_plan.model.compiled`, cached on
+disk) when the fitness is compiled (``solve_ik(..., compiled=True)``: built on first use) and,
+by ``fast``'s default (``compiled="cached"``), when that library is already in the cache;
+otherwise it runs on the CasADi virtual machine, with the same values bit for bit. Measured
+through the buffer: one call of the task rows' residual and Jacobian 13-20 us on the VM, ~2 us
+compiled with ``-O3``; gcc takes 1.5-8 s per new task structure, so the default never runs it.
+The loop itself costs ~30 us a step in numpy (a 24x24 solve, the limit masks, the gain ratio).
 
 Why not IPOPT for this step: on a reachable target the least-squares problem has a zero
 residual and a Gauss–Newton step converges quadratically; an IPOPT solve pays its set-up, the
@@ -48,7 +50,7 @@ import casadi as ca
 import numpy as np
 
 from ..model.compiled import WhenCached, compile_function
-from ..model.fitness import WHEN_CACHED, Fitness, SymbolicModel
+from ..model.fitness import WHEN_CACHED, Fitness, SymbolicModel, repeated
 from .nlp import scored_terms
 
 __all__ = ["residual_jacobian", "task_rows", "levenberg_marquardt", "LM_MAX_ITER", "STALL_RATIO",
@@ -104,7 +106,8 @@ def _vm_function(model: SymbolicModel, collisions: bool) -> ca.Function:
 
 @functools.lru_cache(maxsize=64)
 def _compiled_function(model: SymbolicModel, collisions: bool) -> ca.Function:
-    return compile_function(_vm_function(model, collisions)) or _vm_function(model, collisions)
+    return (compile_function(_vm_function(model, collisions), index=True)
+            or _vm_function(model, collisions))
 
 
 @functools.lru_cache(maxsize=64)
@@ -118,13 +121,11 @@ def residual_jacobian(model: SymbolicModel, compiled: bool | str = True,
     :func:`task_rows` rows are the task's, the others the collision hinges (m).
 
     Compiled C when ``compiled`` and a compiler is there (else the CasADi virtual machine);
-    ``compiled=WHEN_CACHED``: the task rows' function as compiled C if its library is already
-    cached, else the virtual machine (the same values bit for bit; no compiler run); the one
-    with the collision rows stays on the virtual machine there: about one solve in a hundred
-    needs it, for a few steps, and looking for its library costs ~25 ms of code generation
-    (its key is a hash of its C) the first time in a process."""
+    ``compiled=WHEN_CACHED``: compiled C if its library is already cached and the structure is
+    solved again (:func:`~smsrs_plan.model.fitness.repeated`), else the virtual machine (the
+    same values bit for bit; no compiler run)."""
     if compiled == WHEN_CACHED:
-        if collisions:
+        if not repeated(model):
             return _vm_function(model, collisions)
         return _when_cached(model, collisions).function()
     return _compiled_function(model, collisions) if compiled else _vm_function(model, collisions)

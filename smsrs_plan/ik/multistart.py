@@ -51,7 +51,7 @@ import time
 import numpy as np
 from ..model.result import Result
 
-from ..model.fitness import Fitness, pair_terms
+from ..model.fitness import Fitness, count_solve, pair_terms
 from .levenberg import levenberg_marquardt, residual_jacobian
 from .polish import least_squares, polish
 
@@ -212,10 +212,12 @@ def _levenberg_stage(fitness: Fitness, seed: int, ftol: float, lm_starts: int,
     Returns ({"q", "f": best point and paper fitness, "log", "iterations"}, zero-residual
     points whose modules overlap)."""
     rng = np.random.default_rng([seed, 3])
-    if fitness.compiled is not True:
-        # the collision rows' function is built with the task rows' one, in the first solve of
-        # a task structure (~7 ms, once a process; cached), not in the first solve that meets
-        # the task with overlapping modules (measured: that solve took 7-9 ms instead of ~1.5)
+    if count_solve(fitness.model) == 2 and fitness.compiled is not True:
+        # a task structure solved again: its collision rows' function is built now (~7 ms, once
+        # a process; cached), not in whichever later solve first meets the task with
+        # overlapping modules (measured: that solve took 7-9 ms instead of ~1.5). Not in the
+        # first solve: a structure solved once (a command, random tasks) never pays for it
+        # unless it needs it.
         residual_jacobian(fitness.model, fitness.compiled, True)
     best_q, best_f, log, colliding, total = None, math.inf, [], [], 0
     residual_starts = 0

@@ -13,7 +13,11 @@ virtual machine, which gives the same values.
 library is in the cache (put there by a ``compiled=True`` run), the virtual machine until then.
 The generated C does the VM's operations in the VM's order and gcc ``-O3`` (no ``-ffast-math``)
 keeps them, so both give the same values bit for bit (tests/model/test_compiled.py): which one
-ran does not change a result.
+ran does not change a result. It finds the library without generating the C (10-25 ms for the
+largest functions, what the library's name hashes): ``compile_function(f, index=True)`` also
+writes an index entry named by a hash of ``f``'s outputs at a fixed point (the VM's
+values, tens of microseconds to compute) that names the library; a library found that way is
+used only if it gives those same outputs bit for bit.
 """
 
 from __future__ import annotations
@@ -29,11 +33,12 @@ import warnings
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from .files import write_atomic
 
 __all__ = ["CACHE_ENV", "CFLAGS", "cache_dir", "compile_function", "compilations", "library_path",
-           "WhenCached"]
+           "index_name", "WhenCached"]
 
 CACHE_ENV = "SMSRS_PLAN_CACHE"  # overrides the cache folder
 CFLAGS = ("-O3", "-fPIC", "-shared")
@@ -74,8 +79,35 @@ def library_path(fun: ca.Function) -> Path:
     return _source_and_library(fun)[1]
 
 
-def compile_function(fun: ca.Function) -> ca.Function | None:
-    """``fun`` as compiled C loaded with ``casadi.external``, or ``None`` without a compiler."""
+def _probe_points(fun: ca.Function) -> list[list[ca.DM]]:
+    """One fixed pseudo-random point (a list of one) in ``fun``'s (dense) inputs."""
+    rng = np.random.default_rng(20261213)
+    return [[ca.DM(fun.sparsity_in(i), rng.uniform(-1.0, 1.0, fun.nnz_in(i)))
+             for i in range(fun.n_in())]]
+
+
+def _probe_values(fun: ca.Function, points: list[list[ca.DM]]) -> bytes:
+    return b"".join(np.array(out.nonzeros(), dtype=float).tobytes()
+                    for args in points for out in fun.call(args))
+
+
+def index_name(fun: ca.Function) -> tuple[str, bytes]:
+    """(the index entry's file name, the probe values it hashes) of ``fun``: its name, sizes,
+    instruction count, the flags, CasADi's version, the machine and its outputs at the probe
+    points (no code generation)."""
+    values = _probe_values(fun, _probe_points(fun))
+    sizes = [fun.nnz_in(i) for i in range(fun.n_in())] + [fun.nnz_out(i) for i in range(fun.n_out())]
+    key = hashlib.sha256(b"\n".join([fun.name().encode(), repr(sizes).encode(),
+                                     str(fun.n_instructions()).encode(), " ".join(CFLAGS).encode(),
+                                     ca.__version__.encode(), platform.machine().encode(),
+                                     values])).hexdigest()[:20]
+    return f"{fun.name()}-index-{key}.txt", values
+
+
+def compile_function(fun: ca.Function, *, index: bool = False) -> ca.Function | None:
+    """``fun`` as compiled C loaded with ``casadi.external``, or ``None`` without a compiler.
+
+    ``index``: also write the index entry :class:`WhenCached` finds the library by."""
     name = fun.name()
     source, library = _source_and_library(fun)
     if not library.exists():
@@ -94,29 +126,41 @@ def compile_function(fun: ca.Function) -> ca.Function | None:
                 _fall_back(f"{compiler[0]} failed: {last}")
                 return None
             write_atomic(library, so_file.read_bytes())
+    if index:
+        entry = cache_dir() / index_name(fun)[0]
+        if not entry.exists():
+            write_atomic(entry, library.name.encode())
     return ca.external(name, str(library))
 
 
 class WhenCached:
-    """``fun`` as compiled C once its library is in the cache, the virtual machine until then;
-    never runs the compiler. :meth:`compiled` looks again (one ``stat``) while it is not there,
-    so a library another process compiles is used from then on. Its C is generated once, here
-    (10-20 ms for the largest function of a solve)."""
+    """``fun`` as compiled C once its library is in the cache (with its index entry, written by
+    ``compile_function(fun, index=True)``), the virtual machine until then; never runs the
+    compiler. :meth:`compiled` looks again (one ``stat``) while it is not there, so a library
+    another process compiles is used from then on; a library whose outputs at the probe points
+    differ from the VM's is not used."""
 
     def __init__(self, fun: ca.Function):
         self.vm = fun
-        self.filename = library_path(fun).name  # in whatever cache_dir() is when looked for
+        self.index, self._values = index_name(fun)  # in whatever cache_dir() is when looked for
         self._loaded: ca.Function | None = None
+        self._rejected = False
 
     def compiled(self) -> ca.Function | None:
         """The compiled function if its library is cached, else None."""
-        if self._loaded is None:
-            library = cache_dir() / self.filename
-            if library.exists():
+        if self._loaded is None and not self._rejected:
+            entry = cache_dir() / self.index
+            if entry.exists():
                 try:
-                    self._loaded = ca.external(self.vm.name(), str(library))
-                except RuntimeError:  # unreadable library: keep the virtual machine
-                    return None
+                    library = cache_dir() / entry.read_text(encoding="utf-8").strip()
+                    fun = ca.external(self.vm.name(), str(library))
+                    same = _probe_values(fun, _probe_points(self.vm)) == self._values
+                except (OSError, RuntimeError, UnicodeDecodeError):
+                    same = False  # unreadable entry or library: keep the virtual machine
+                if same:
+                    self._loaded = fun
+                else:
+                    self._rejected = True
         return self._loaded
 
     def function(self) -> ca.Function:

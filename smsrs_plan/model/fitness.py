@@ -22,6 +22,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import weakref
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -44,6 +45,23 @@ MIN_THREADED = 512  # below this many points a batch runs on one thread (measure
                     # the threads costs more than they save on a swarm of 40)
 TARGET_SIZE = 12    # per pair: desired R (9, row-major) and desired p (3)
 WHEN_CACHED = "cached"  # compiled=WHEN_CACHED: compiled C if its library is cached, never compile
+
+
+_SOLVES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()  # solves per SymbolicModel
+
+
+def count_solve(model: "SymbolicModel") -> int:
+    """Count one more solve of ``model``'s task structure in this process; return the count."""
+    n = _SOLVES.get(model, 0) + 1
+    _SOLVES[model] = n
+    return n
+
+
+def repeated(model: "SymbolicModel") -> bool:
+    """Whether ``model``'s task structure has been solved more than once in this process: from
+    then on WHEN_CACHED looks for compiled libraries (the look-up costs ~1 ms once; a structure
+    solved once, a command or a random task, stays on the virtual machine and never pays it)."""
+    return _SOLVES.get(model, 0) >= 2
 
 
 @functools.cache
@@ -200,7 +218,8 @@ class Fitness:
     With ``compiled`` the batch runs as compiled C (:mod:`smsrs_plan.compiled`, chunks of
     :data:`CHUNK` points mapped over ``threads`` threads, default :func:`default_threads`); without a C compiler, or with
     ``compiled=False``, on the CasADi virtual machine. ``compiled=WHEN_CACHED``: compiled C when
-    its library is already in the cache, else the virtual machine, never running the compiler
+    its library is already in the cache and the task structure is solved again
+    (:func:`repeated`), else the virtual machine, never running the compiler
     (:class:`~smsrs_plan.model.compiled.WhenCached`). All give the same values. The mapped
     functions and their buffers are shared per model and batch size: not for concurrent
     ``batch`` calls from several Python threads.
@@ -247,7 +266,7 @@ class Fitness:
         n = Q.shape[0]
         self.evaluations += n
         if self.compiled == WHEN_CACHED:
-            chunk = cached_chunk(self.model).compiled()
+            chunk = cached_chunk(self.model).compiled() if repeated(self.model) else None
         else:
             chunk = compiled_chunk(self.model) if self.compiled else None
         if chunk is None:
@@ -289,7 +308,7 @@ def _chunk_function(model: SymbolicModel) -> ca.Function:
 @functools.lru_cache(maxsize=64)
 def compiled_chunk(model: SymbolicModel) -> ca.Function | None:
     """The fitness of CHUNK points (target shared) as compiled C, or None (no compiler)."""
-    return compile_function(_chunk_function(model))
+    return compile_function(_chunk_function(model), index=True)
 
 
 @functools.lru_cache(maxsize=64)

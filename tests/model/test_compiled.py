@@ -128,3 +128,33 @@ def test_lm_residual_and_jacobian_compiled_equal_the_vm_bit_for_bit(fresh_cache)
 def test_build_fitness_rejects_an_unknown_compiled_mode():
     with pytest.raises(ValueError, match="compiled must be"):
         build_fitness(load_case("case1"), compiled="sometimes")
+
+
+def test_when_cached_rejects_an_index_entry_naming_another_library(fresh_cache):
+    """An index entry whose library computes something else (outputs differ at the probe
+    point) is not used: the virtual machine stays."""
+    import casadi as ca
+
+    x = ca.SX.sym("x", 3)
+    f = ca.Function("probe_f", [x], [ca.densify(ca.vertcat(x[0] * 2, x[1] + x[2]))])
+    g = ca.Function("probe_f", [x], [ca.densify(ca.vertcat(x[0] * 3, x[1] + x[2]))])
+    assert compiled.compile_function(g, index=True) is not None  # g's library, and its entry
+    stale = compiled.WhenCached(f)
+    entry_g = fresh_cache / compiled.index_name(g)[0]
+    (fresh_cache / stale.index).write_text(entry_g.read_text())  # f's entry names g's library
+    assert stale.compiled() is None and stale.function() is f
+    assert compiled.WhenCached(g).compiled() is not None  # g's own entry is fine
+    before = compiled.compilations()
+    assert compiled.WhenCached(f).compiled() is None and compiled.compilations() == before
+
+
+def test_a_structure_solved_once_stays_on_the_vm(fresh_cache):
+    from smsrs_plan.ik.levenberg import residual_jacobian
+    from smsrs_plan.model.fitness import WHEN_CACHED, count_solve, repeated
+
+    fit = build_fitness(load_case("case3"), compiled=WHEN_CACHED, clearance_margin_m=0.0123)
+    assert not repeated(fit.model)
+    assert residual_jacobian(fit.model, WHEN_CACHED, False).class_name() == "SXFunction"
+    count_solve(fit.model)
+    count_solve(fit.model)
+    assert repeated(fit.model)
