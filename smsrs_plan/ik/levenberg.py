@@ -137,13 +137,15 @@ def task_rows(model: SymbolicModel) -> int:
 
 
 class _Evaluator:
-    """Calls a ``(q, target) → (r, J)`` function through its buffer: no conversion per call."""
+    """Calls a ``(q, target) → (r, J)`` function through its buffer: no conversion per call.
+    One per function, shared by the tasks of its structure (:func:`evaluator` sets the target);
+    not for concurrent use from several threads."""
 
-    def __init__(self, fun: ca.Function, target: np.ndarray):
+    def __init__(self, fun: ca.Function):
         self.n = fun.size1_in(0)
         self.m = fun.size1_out(0)
         self.q = np.zeros(self.n)
-        self.target = np.ascontiguousarray(target, dtype=float)
+        self.target = np.zeros(fun.nnz_in(1))
         self.r = np.zeros(self.m)
         self.J_T = np.zeros((self.n, self.m))  # CasADi stores column-major: J.T row-major
         buffer, self.run = fun.buffer()
@@ -160,14 +162,16 @@ class _Evaluator:
 
 
 @functools.lru_cache(maxsize=64)
-def _evaluator(fun: ca.Function, target: bytes) -> _Evaluator:
-    return _Evaluator(fun, np.frombuffer(target))
+def _evaluator(fun: ca.Function) -> _Evaluator:
+    return _Evaluator(fun)
 
 
 def evaluator(fitness: Fitness, compiled: bool | str = True, collisions: bool = True) -> _Evaluator:
-    """The residual/Jacobian evaluator of ``fitness``'s task (cached per function and target)."""
-    return _evaluator(residual_jacobian(fitness.model, compiled, collisions),
-                      np.ascontiguousarray(fitness.target, float).tobytes())
+    """The residual/Jacobian evaluator of ``fitness``'s task: the one of its function (cached),
+    set to its target."""
+    ev = _evaluator(residual_jacobian(fitness.model, compiled, collisions))
+    ev.target[:] = fitness.target
+    return ev
 
 
 def levenberg_marquardt(fitness: Fitness, q0_rad: np.ndarray, *, max_iter: int = LM_MAX_ITER,
@@ -190,8 +194,8 @@ def levenberg_marquardt(fitness: Fitness, q0_rad: np.ndarray, *, max_iter: int =
     A, g = J.T @ J, J.T @ r
     # μ = λ·rᵀr (Yamashita & Fukushima): the damping vanishes with the residual, faster than
     # JᵀJ does at a singular target, so Gauss-Newton's rate survives on the workspace boundary
-    lam = 1e-3 * max(float(np.max(np.diag(A))), 1e-12) / max(cost, 1e-300)
     scale = max(float(np.max(np.diag(A))), 1e-12)
+    lam = 1e-3 * scale / max(cost, 1e-300)
     nu = 2.0
     history = [cost]
     evaluations, reason = 1, "max_iter"

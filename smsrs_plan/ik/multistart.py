@@ -104,7 +104,6 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
     by IPOPT (there it counts as an independent start).
     """
     t0 = time.perf_counter()
-    rng = np.random.default_rng([seed, 2])
     lo, hi = fitness.lower_rad, fitness.upper_rad
     options = {**(ipopt_options or {}), **SCREEN_OPTIONS, **(screen_options or {})}
     screened: list[tuple[float, np.ndarray]] = []
@@ -150,6 +149,7 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
                                     success=True, message="fitness tolerance reached",
                                     lm_iterations=lm["iterations"],
                                     timing_s={"screen": time.perf_counter() - t0, "polish": 0.0})
+    rng = np.random.default_rng([seed, 2])  # stage 1's stream (made only when it runs: ~15 us)
     starts = _starts(fitness, rng, n_sample, min_distance_rad)
     if guess is not None:
         starts = itertools.chain([guess], starts)

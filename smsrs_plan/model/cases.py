@@ -84,7 +84,8 @@ def project_rotation(R: np.ndarray, *, source: str = "", where: str = "") -> tup
     Raises when the defect exceeds ORTHO_TOL or det R < 0 (a reflection).
     """
     R = np.asarray(R, dtype=float)
-    defect = float(np.linalg.norm(R.T @ R - _EYE3))
+    E = (R.T @ R - _EYE3).ravel()
+    defect = math.sqrt(float(E.dot(E)))  # np.linalg.norm's Frobenius norm, as it computes it
     (a, b, c), (d, e, f), (g, h, i) = R.tolist()
     det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)  # (no LU call)
     if det <= 0:

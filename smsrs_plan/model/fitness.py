@@ -369,6 +369,13 @@ def pair_terms(fitness: Fitness, q_rad: np.ndarray) -> np.ndarray:
     return _pair_terms_function(fitness.model)(q, fitness.target)[0]
 
 
+def _norm(x: np.ndarray) -> float:
+    """``np.linalg.norm(x)`` (2-norm, Frobenius for a matrix) as it computes it, ``√(x·x)`` of
+    the flattened array, without its per-call overhead: the same value."""
+    x = x.ravel(order="K")
+    return math.sqrt(float(x.dot(x)))
+
+
 def pair_errors(fitness: Fitness, q_rad: np.ndarray) -> list[dict]:
     """Per pair: position error (m, in the inner module's frame), attitude error (deg) and
     ``fitness``, the pair's term of f_pose (Eq. 7 or 9; they sum to f_pose, Eq. 16).
@@ -382,9 +389,9 @@ def pair_errors(fitness: Fitness, q_rad: np.ndarray) -> list[dict]:
     out = []
     for pair, term in zip(fitness.pairs, terms):
         T_rel = np.linalg.solve(T[index[pair.inner]], T[index[pair.outer]])
-        dp = float(np.linalg.norm(T_rel[:3, 3] - pair.T_desired[:3, 3]))
+        dp = _norm(T_rel[:3, 3] - pair.T_desired[:3, 3])
         # ‖R̂ − R‖_F = 2·√2·sin(angle/2): accurate for tiny angles, unlike acos of the trace
-        chord = float(np.linalg.norm(T_rel[:3, :3] - pair.T_desired[:3, :3])) / (2.0 * math.sqrt(2.0))
+        chord = _norm(T_rel[:3, :3] - pair.T_desired[:3, :3]) / (2.0 * math.sqrt(2.0))
         angle = math.degrees(2.0 * math.asin(min(1.0, chord)))
         out.append({"from": pair.inner, "to": pair.outer, "position_error_m": dp,
                     "attitude_error_deg": angle, "fitness": float(term)})
