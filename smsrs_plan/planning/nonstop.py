@@ -12,8 +12,10 @@ synchronisation), so velocity, acceleration and jerk stay within the chain's lim
 The joints no longer keep one time profile per segment, so the motion leaves the straight
 segments between waypoints. That is why a candidate counts only when the *timed* motion itself is
 certified collision-free by :func:`~smsrs_plan.planning.motion_check.check_timed` and stays inside
-the joint limits (ruckig's position extrema of every segment). The scales of :data:`SCALES` are
-tried and the shortest certified candidate wins; if none is certified, the rest-to-rest trajectory
+the joint limits (ruckig's position extrema of every segment). Every scale of :data:`SCALES` is
+timed (one ruckig calculation per segment, microseconds), and the candidates are checked
+shortest first: the first certified one (the shortest certified candidate) wins, so the costly
+timed check usually runs once; if none is certified, the rest-to-rest trajectory
 (the certified polyline itself) is returned. The open-source ruckig has no intermediate waypoints
 (that is Ruckig Pro or its cloud API), hence the chosen velocities.
 
@@ -27,7 +29,7 @@ from ruckig import InputParameter, Result, Ruckig, RuckigError, Synchronization,
 
 from ..model.chain import Chain
 from .motion_check import MotionCheck, check_timed
-from .trajectory import TrajectoryResult, jerk_at, plan_trajectory
+from .trajectory import TrajectoryResult, plan_trajectory, sampled_jerk
 
 __all__ = ["SCALES", "waypoint_velocities", "nonstop_segments", "plan_nonstop_trajectory"]
 
@@ -122,7 +124,7 @@ def plan_nonstop_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: fl
         rest.update(base)
         return rest
     durations_rest = np.asarray(rest.segment_durations_s)
-    best = None
+    timed = []  # (candidate entry, V, trajs, durations) of every scale ruckig could time
     candidates = []
     for scale in scales:
         V = waypoint_velocities(W, durations_rest, chain.velocity_max_rad_s, scale)
@@ -132,15 +134,17 @@ def plan_nonstop_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: fl
                                "why": "ruckig found no segment"})
             continue
         durations = np.array([tr.duration for tr in trajs])
-        total = float(durations.sum())
-        entry = {"scale": scale, "duration_s": total, "certified": False, "why": ""}
+        entry = {"scale": scale, "duration_s": float(durations.sum()), "certified": False,
+                 "why": "not checked: a shorter candidate is certified"}
         candidates.append(entry)
-        if best is not None and total >= best[0]:
-            entry["why"] = "not shorter than a certified candidate"
-            continue
+        timed.append((entry, V, trajs, durations))
+    best = None
+    # shortest first (stable: equal durations keep the order of ``scales``); the first certified wins
+    for entry, V, trajs, durations in sorted(timed, key=lambda c: c[0]["duration_s"]):
         if not _within_position_limits(trajs, chain):
             entry["why"] = "leaves the joint limits"
             continue
+        total = entry["duration_s"]
         starts = np.r_[0.0, np.cumsum(durations)[:-1]]
         at = _state_at(trajs, starts, durations)
         check: MotionCheck = check_timed(chain, lambda t: at(t)[:2], total, dt_s=dt_s,
@@ -148,7 +152,8 @@ def plan_nonstop_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: fl
         entry["certified"] = check.certified
         entry["why"] = check.message
         if check.certified:
-            best = (total, scale, V, trajs, durations, starts, at, check)
+            best = (total, entry["scale"], V, trajs, durations, starts, at, check)
+            break
     if best is None:
         base["candidates"] = candidates
         rest.update(base)
@@ -158,10 +163,7 @@ def plan_nonstop_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: fl
     t = np.round(np.arange(int(np.ceil(total / dt_s - 1e-9)) + 1) * dt_s, 12)
     Q, Vs, A = at(np.minimum(t, total))
     J = np.zeros_like(Q)
-    for i, ti in enumerate(t):
-        if ti < total:
-            k = min(int(np.searchsorted(starts, ti, side="right")) - 1, len(trajs) - 1)
-            J[i] = jerk_at(trajs[k], ti - starts[k])
+    J[t < total] = sampled_jerk(trajs, starts, t[t < total])
     after = t >= total
     Q[after], Vs[after], A[after] = W[-1], 0.0, 0.0
     Q[0], Vs[0], A[0] = W[0], 0.0, 0.0

@@ -20,7 +20,7 @@ from ..model import bounds
 from ..model.chain import Chain
 from ..model.files import InputError
 
-__all__ = ["TrajectoryResult", "segment", "jerk_at", "plan_trajectory"]
+__all__ = ["TrajectoryResult", "segment", "jerk_at", "jerks_at", "sampled_jerk", "plan_trajectory"]
 
 
 class TrajectoryResult(_result.Result):
@@ -69,25 +69,54 @@ def segment(q0_rad: np.ndarray, q1_rad: np.ndarray, *, velocity_max_rad_s: np.nd
     return traj
 
 
-def jerk_at(traj: Trajectory, t_s: float) -> np.ndarray:
-    """The jerk (per joint) of a ruckig trajectory at time ``t_s`` from its start: the constant
-    jerk of the profile phase that holds there (its brake phases first), 0 outside the motion."""
-    out = np.zeros(traj.degrees_of_freedom)
-    if not 0.0 <= t_s < traj.duration:
+def jerks_at(traj: Trajectory, t_s: np.ndarray) -> np.ndarray:
+    """The jerk (len(t_s), n_joints) of a ruckig trajectory at the times ``t_s`` (s) from its
+    start: per joint the constant jerk of the profile phase that holds there (its brake phases
+    first; at a switch the phase that starts there), 0 outside the motion."""
+    t_s = np.atleast_1d(np.asarray(t_s, float))
+    out = np.zeros((t_s.size, traj.degrees_of_freedom))
+    inside = (t_s >= 0.0) & (t_s < traj.duration)
+    if not inside.any():
         return out
+    t_in = t_s[inside]
     for k, profile in enumerate(traj.profiles[0]):  # one section: no intermediate waypoints
-        t = t_s
+        t = t_in
+        col = np.zeros(t.size)
         brake = profile.brake
+        in_brake = np.zeros(t.size, bool)
         if brake.duration > 0:
-            if t < brake.duration:
-                ends = np.cumsum(brake.t)
-                out[k] = brake.j[min(int(np.searchsorted(ends, t, side="right")), len(ends) - 1)]
-                continue
-            t -= brake.duration
+            in_brake = t < brake.duration
+            ends = np.cumsum(brake.t)
+            idx = np.minimum(np.searchsorted(ends, t[in_brake], side="right"), len(ends) - 1)
+            col[in_brake] = np.asarray(brake.j)[idx]
+            t = t - brake.duration
         ends = np.cumsum(profile.t)
-        phase = int(np.searchsorted(ends, t, side="right"))
-        out[k] = profile.j[phase] if phase < len(profile.j) else 0.0
+        phase = np.searchsorted(ends, t[~in_brake], side="right")
+        j = np.r_[np.asarray(profile.j, float), 0.0]  # past the last phase: 0
+        col[~in_brake] = j[np.minimum(phase, len(j) - 1)]
+        out[inside, k] = col
     return out
+
+
+def jerk_at(traj: Trajectory, t_s: float) -> np.ndarray:
+    """The jerk (per joint) of a ruckig trajectory at time ``t_s`` from its start
+    (:func:`jerks_at` at one time)."""
+    return jerks_at(traj, np.array([float(t_s)]))[0]
+
+
+def sampled_jerk(trajs: list[Trajectory], starts_s: np.ndarray, t_s: np.ndarray) -> np.ndarray:
+    """The jerk (len(t_s), n_joints) of segments played one after the other (segment k from
+    ``starts_s[k]``) at the times ``t_s``; 0 after the end of the last."""
+    t_s = np.asarray(t_s, float)
+    J = np.zeros((t_s.size, trajs[0].degrees_of_freedom)) if trajs else np.zeros((t_s.size, 0))
+    if not trajs:
+        return J
+    seg = np.clip(np.searchsorted(starts_s, t_s, side="right") - 1, 0, len(trajs) - 1)
+    for k, tr in enumerate(trajs):
+        here = seg == k
+        if here.any():
+            J[here] = jerks_at(tr, t_s[here] - starts_s[k])
+    return J
 
 
 def plan_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: float = 0.1,
@@ -127,7 +156,9 @@ def plan_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: float = 0.
         k = min(int(np.searchsorted(starts, ti, side="right")) - 1, len(trajs) - 1)
         p, v, a = trajs[k].at_time(min(ti - starts[k], durations[k]))
         Q[i], V[i], A[i] = p, v, a
-        J[i] = jerk_at(trajs[k], ti - starts[k])
+    if trajs:
+        moving = t < total
+        J[moving] = sampled_jerk(trajs, starts, t[moving])
     Q[0], V[0], A[0] = W[0], 0.0, 0.0
     Q[-1], V[-1], A[-1], J[-1] = W[-1], 0.0, 0.0, 0.0
     return TrajectoryResult(
