@@ -37,6 +37,7 @@ from scipy.optimize import OptimizeResult
 from scipy.spatial.transform import Rotation
 
 from ..model.chain import Chain
+from ..model.compiled import compile_function
 from ..model.dynamics import dynamics, mass_properties
 from ..model.kinematics import kinematics, module_poses
 from .motion_check import check_path
@@ -98,11 +99,18 @@ class BasePoses(OptimizeResult):
     """
 
 
+@functools.lru_cache(maxsize=8)
+def _momentum_map(chain: Chain) -> ca.Function:
+    """The momentum map (``dynamics(chain).map_function``) compiled to C (once per machine, kept
+    in the cache of :mod:`smsrs_plan.model.compiled`), or the CasADi VM without a compiler."""
+    f = dynamics(chain).map_function
+    return compile_function(f) or f
+
+
 def _step_maps(chain: Chain, Q: np.ndarray):
     """A_ω, A_v at the midpoints of the sample polyline, and ρ_c at the samples (numeric)."""
-    dyn = dynamics(chain)
     mids = (Q[1:] + Q[:-1]) / 2
-    f = dyn.map_function
+    f = _momentum_map(chain)
     n, N = chain.n_joints, len(Q)
     if N > 1:
         Aw, Av, _ = f.map(N - 1)(mids.T)
