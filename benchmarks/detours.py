@@ -13,17 +13,23 @@ interleaved in this order in one process:
 - ompl-RRTConnect, ompl-BKPIECE1: OMPL as it comes, the project's compiled clearance as the
   state validity checker (every moving pair above 1 mm), OMPL's discrete motion validator at its
   default resolution, `simplifySolution`, time limit --ompl-time;
-- pathopt (the first --pathopt pairs only; it takes seconds): today's CasADi path optimisation;
+- pathopt (the first --pathopt pairs, default all; it takes seconds): the CasADi path
+  optimisation, timed rest to rest: the former route, what `plan` did before detours;
 - toppra (when installed: `pip install -e ".[peers]"`): the time-optimal parametrisation of a
   cubic spline through the plan's waypoints under the velocity and acceleration limits only
   (toppra has no jerk limits): a lower bound of sorts for the non-stop duration on that path, its
   jerk reported against the limit, its timed motion put through `check_timed`.
 
+Durations are put beside three references: rest-to-rest through the plan's own waypoints, the
+former route's (pathopt + rest-to-rest), and the pair's bound: the straight rest-to-rest motion
+from start to goal, collision or not, which no trajectory from rest to rest can beat (its
+slowest joint's own time-optimal move).
+
 Every answer is re-checked independently: the piecewise straight path with
 `motion_check.check_path` (certified or not), the plan's trajectory samples with
 `pair_clearances_m`.
 
-    .venv/bin/python benchmarks/detours.py [--pairs 50] [--seed 0] [--pathopt 10]
+    .venv/bin/python benchmarks/detours.py [--pairs 50] [--seed 0] [--pathopt 50]
 """
 
 from __future__ import annotations
@@ -158,6 +164,14 @@ def toppra_route(chain, W):
             "certified": bool(chk.certified)}
 
 
+def straight_s(chain, q0, q1) -> float:
+    """The straight rest-to-rest motion's duration (s), collision or not: the slowest joint's own
+    time-optimal move from q0 to q1 at its limits. No motion from rest at q0 to rest at q1 is
+    shorter, whatever its path: a bound on every trajectory of the pair."""
+    from smsrs_plan.planning.trajectory import plan_trajectory
+    return plan_trajectory(np.vstack([q0, q1]), chain).duration_s
+
+
 def pct(values, q):
     return float(np.percentile(values, q)) if values else float("nan")
 
@@ -168,7 +182,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--min-gap-mm", type=float, default=10.0)
     parser.add_argument("--ompl-time", type=float, default=10.0)
-    parser.add_argument("--pathopt", type=int, default=10, help="pairs also run through pathopt")
+    parser.add_argument("--pathopt", type=int, default=50, help="pairs also run through pathopt")
     parser.add_argument("--cli-runs", type=int, default=3,
                         help="whole `smsrs-plan plan` processes per route on tests/data/crossing_*")
     args = parser.parse_args()
@@ -217,6 +231,7 @@ def main() -> None:
                                duration_s=res.trajectory.duration_s,
                                rest_s=res.trajectory.rest_to_rest_duration_s,
                                mode=res.trajectory.mode, waypoints=len(res.waypoints_rad),
+                               bound_s=straight_s(chain, q0, q1),
                                bound_m=res.check.clearance_lower_bound_m,
                                checks=res.path.n_configurations)
                 rows[route].append(row)
@@ -277,12 +292,23 @@ def main() -> None:
               f"(rest-to-rest {statistics.median(r['rest_s'] for r in ok):.2f} s); smallest certified "
               f"clearance bound {min(r['bound_m'] for r in ok) * 1e3:.3f} mm; waypoints median "
               f"{statistics.median(r['waypoints'] for r in ok):.0f}, max {max(r['waypoints'] for r in ok)}")
+        bound = [r["duration_s"] / r["bound_s"] for r in ok]
+        rest_bound = [r["bound_s"] / r["rest_s"] for r in ok]
+        print(f"  duration / the pair's bound (straight rest-to-rest motion, the slowest joint's own "
+              f"time-optimal move; no trajectory is shorter): median {statistics.median(bound):.3f}, "
+              f"max {max(bound):.3f}; within 1 % of it on {sum(b <= 1.01 for b in bound)}/{len(ok)} "
+              f"pairs; bound / rest-to-rest through the same waypoints median "
+              f"{statistics.median(rest_bound):.3f}: 25 % shorter than that rest-to-rest is possible "
+              f"at all on {sum(b <= 0.75 for b in rest_bound)}/{len(ok)} pairs")
         both = [(p, q) for p, q in zip(rows[route], rows["pathopt"]) if p["ok"] and q["ok"]]
         if both:
-            print(f"  against today's pathopt + rest-to-rest on the first {len(both)} pairs: duration "
-                  f"ratio median {statistics.median(p['duration_s'] / q['duration_s'] for p, q in both):.3f} "
-                  f"(min {min(p['duration_s'] / q['duration_s'] for p, q in both):.3f}, max "
-                  f"{max(p['duration_s'] / q['duration_s'] for p, q in both):.3f}); planning time "
+            ratio_old = [p["duration_s"] / q["duration_s"] for p, q in both]
+            print(f"  against the former route (pathopt + rest-to-rest, what `plan` did before) on "
+                  f"the first {len(both)} pairs: duration ratio median "
+                  f"{statistics.median(ratio_old):.3f} (min {min(ratio_old):.3f}, max "
+                  f"{max(ratio_old):.3f}; at most 0.75 on {sum(x <= 0.75 for x in ratio_old)}/"
+                  f"{len(both)}); former duration median "
+                  f"{statistics.median(q['duration_s'] for _, q in both):.2f} s; planning time "
                   f"ratio median {statistics.median(p['time_s'] / q['time_s'] for p, q in both):.3f}")
     tp = [(r["duration_s"], r["toppra"]) for r in rows["plan"] if r.get("toppra")]
     if tp:

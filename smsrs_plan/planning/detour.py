@@ -17,9 +17,10 @@ through two Python callbacks, both backed by the one clearance model of
   ``clearance_m`` (valid) or a point or a too-short interval fails (not valid).
 
 So every edge OMPL keeps is collision-free by construction. After OMPL's simplifier,
-:func:`straighten_joints` takes out the motion of joints the detour does not need: a random
-sampling planner moves every joint out and back, while the time a jerk-limited trajectory takes is
-set by the joint that travels farthest. The returned path is checked once more by
+:func:`straighten_joints` puts the joints the detour does not need back on the straight
+start → goal line: a random sampling planner moves every joint out and back, while the time a
+jerk-limited trajectory takes is set by the joint that travels farthest and by how far the
+others lag or lead it at the waypoints. The returned path is checked once more by
 :func:`~smsrs_plan.planning.motion_check.check_path`. OMPL's messages are silenced,
 and its random numbers are seeded from ``seed`` (``ompl.util.RNG.setSeed``).
 
@@ -88,31 +89,44 @@ def certify_segment(clearance: BatchClearance, q0_rad: np.ndarray, q1_rad: np.nd
 
 
 def straighten_joints(clearance: BatchClearance, waypoints_rad: np.ndarray, *,
-                      clearance_m: float = 1e-3, fractions: tuple[float, ...] = (1.0, 0.5, 0.25),
+                      velocity_max_rad_s: np.ndarray | None = None, clearance_m: float = 1e-3,
+                      fractions: tuple[float, ...] = (1.0, 0.5, 0.25), tol_s: float = 0.05,
                       max_rounds: int = 200) -> np.ndarray:
     """Move single joints of the interior waypoints towards the straight start → goal line.
 
     Joint j's straight value at waypoint k is ``q_start_j + σ_k (q_goal_j − q_start_j)``, ``σ_k``
-    the fraction of the path length up to k. Greedy: joints in order of their excess travel
-    (``Σ_k |ΔW_kj| − |q_goal_j − q_start_j|``, rad), the whole way first, then half, a quarter;
-    a change is kept when every segment it touches stays certified (:func:`certify_segment`
-    with ``clearance_m``), and the search starts again. Start and goal do not move.
+    the projection of waypoint k on the start → goal direction (clipped to [0, 1]), taken once
+    from the input path. A joint's distance from its line counts in time: ``max_k |W_kj −
+    straight_kj| / v_max_j`` (seconds at its top speed; ``velocity_max_rad_s`` None: 1 rad/s
+    each). Greedy: joints in order of that time, the whole way first, then half, a quarter; a
+    change is kept when every segment it touches stays certified (:func:`certify_segment` with
+    ``clearance_m``), and the search starts again; joints within ``tol_s`` of their line are left.
+    Start and goal do not move.
+
+    Why the line and not only fewer reversals: a jerk-limited motion from rest to rest takes at
+    least as long as its slowest joint needs for ``|q_goal − q_start|``, and it can keep that
+    time only when, at every waypoint, each joint is as far along its own travel as the others
+    are: a joint that moves monotonically but ahead of or behind the rest at a waypoint
+    makes that segment wait for it. Straightened, the joints the detour does not need sit on
+    the straight motion's line and :mod:`~smsrs_plan.planning.nonstop` can time them on it.
     """
     W = np.array(waypoints_rad, float)
     if len(W) < 3:
         return W
+    d = W[-1] - W[0]
+    sigma = np.clip((W - W[0]) @ d / max(float(d @ d), 1e-300), 0.0, 1.0)
+    target = W[0] + sigma[:, None] * d
+    speed = np.ones(W.shape[1]) if velocity_max_rad_s is None else np.asarray(velocity_max_rad_s,
+                                                                               float)
     for _ in range(max_rounds):
-        seg = np.linalg.norm(np.diff(W, axis=0), axis=1)
-        frac = np.r_[0.0, np.cumsum(seg)] / max(seg.sum(), 1e-300)
-        straight = W[0] + frac[:, None] * (W[-1] - W[0])
-        excess = np.abs(np.diff(W, axis=0)).sum(axis=0) - np.abs(W[-1] - W[0])
+        off_s = (np.abs(W[1:-1] - target[1:-1]) / speed).max(axis=0)
         changed = False
         for f in fractions:
-            for j in np.argsort(-excess, kind="stable"):
-                if excess[j] < 1e-3:
+            for j in np.argsort(-off_s, kind="stable"):
+                if off_s[j] < tol_s:
                     break
                 trial = W.copy()
-                trial[1:-1, j] += f * (straight[1:-1, j] - W[1:-1, j])
+                trial[1:-1, j] += f * (target[1:-1, j] - W[1:-1, j])
                 if all(certify_segment(clearance, a, b, clearance_m=clearance_m)
                        for a, b in zip(trial[:-1], trial[1:])):
                     W, changed = trial, True
@@ -216,7 +230,8 @@ def find_detour(chain: Chain, q_start_rad: np.ndarray, q_goal_rad: np.ndarray, *
         W = states(path)
         W[0], W[-1] = q0, q1  # the planner copies them; keep them bit-exact
         if simplify:
-            W = straighten_joints(clearance, W, clearance_m=clearance_m)
+            W = straighten_joints(clearance, W, velocity_max_rad_s=chain.velocity_max_rad_s,
+                                  clearance_m=clearance_m)
             t_simplify = time.perf_counter() - t1
     t2 = time.perf_counter()
     check = check_path(chain, W, clearance_margin_m=margin) if solved else None

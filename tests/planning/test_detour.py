@@ -122,3 +122,23 @@ def test_start_closer_than_the_margin_still_gets_a_detour(chain, crossing):
     res = find_detour(chain, q_near, q1, seed=0)
     assert res.success, res.message
     assert check_path(chain, res.waypoints_rad).certified
+
+
+def test_straightening_puts_a_monotone_joint_that_lags_back_on_the_line(chain):
+    """Two joints both move monotonically, but at the waypoint one is a quarter of its way and the
+    other three quarters: nothing travels in excess, yet a jerk-limited motion would wait for
+    them. Straightening puts both on the start → goal line at the waypoint's progress (here
+    one half); the path stays certified and the ends stay put."""
+    from smsrs_plan.planning.detour import straighten_joints
+    q0 = np.zeros(chain.n_joints)  # the straight chain: every pair far apart for small moves
+    q1 = q0.copy()
+    q1[[3, 4]] = 0.2
+    wp = q0.copy()
+    wp[[3, 4]] = 0.05, 0.15
+    W0 = np.vstack([q0, wp, q1])
+    clear = batch_clearance(chain)
+    assert all(certify_segment(clear, a, b) for a, b in zip(W0[:-1], W0[1:]))
+    W = straighten_joints(clear, W0, velocity_max_rad_s=chain.velocity_max_rad_s)
+    np.testing.assert_array_equal(W[[0, -1]], W0[[0, -1]])
+    np.testing.assert_allclose(W[1, [3, 4]], 0.1, atol=1e-12)
+    assert check_path(chain, W).certified

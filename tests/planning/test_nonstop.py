@@ -56,6 +56,26 @@ def test_waypoints_are_passed_moving_and_sooner_than_rest_to_rest(detour_plan):
         assert np.abs(tr.qd_rad_s[i]).max() > 0
 
 
+def test_the_shortest_certified_candidate_wins(detour_plan):
+    """Candidates are checked shortest first: none shorter than the winner is certified, and the
+    winner is the shortest of the certified ones."""
+    tr = detour_plan.trajectory
+    timed = [c for c in tr.candidates if c["duration_s"] is not None]
+    assert tr.duration_s == min(c["duration_s"] for c in timed if c["certified"])
+    for c in timed:
+        if c["duration_s"] < tr.duration_s:
+            assert not c["certified"] and not c["why"].startswith("not checked")
+
+
+def test_detour_plan_comes_close_to_the_straight_motions_time(detour_plan, chain):
+    """No motion from rest to rest is shorter than the slowest joint's own time-optimal move
+    (the straight rest-to-rest motion, collision or not). The crossing pair's non-stop plan stays
+    within 30 % of that bound (the former straightening, by excess travel only, gave 58 %)."""
+    res = detour_plan
+    bound = plan_trajectory(np.vstack([res.q_start_rad, res.q_goal_rad]), chain).duration_s
+    assert bound <= res.trajectory.duration_s < 1.3 * bound
+
+
 def test_rest_to_rest_stays_selectable(chain):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
