@@ -20,7 +20,7 @@ from ..model import bounds
 from ..model.chain import Chain
 from ..model.files import InputError
 
-__all__ = ["TrajectoryResult", "segment", "jerk_at", "jerks_at", "sampled_jerk", "plan_trajectory"]
+__all__ = ["TrajectoryResult", "segment", "jerks_at", "sampled_jerk", "plan_trajectory"]
 
 
 class TrajectoryResult(_result.Result):
@@ -96,12 +96,6 @@ def jerks_at(traj: Trajectory, t_s: np.ndarray) -> np.ndarray:
         col[~in_brake] = j[np.minimum(phase, len(j) - 1)]
         out[inside, k] = col
     return out
-
-
-def jerk_at(traj: Trajectory, t_s: float) -> np.ndarray:
-    """The jerk (per joint) of a ruckig trajectory at time ``t_s`` from its start
-    (:func:`jerks_at` at one time)."""
-    return jerks_at(traj, np.array([float(t_s)]))[0]
 
 
 def sampled_jerk(trajs: list[Trajectory], starts_s: np.ndarray, t_s: np.ndarray) -> np.ndarray:
