@@ -20,7 +20,7 @@ from .chain import Chain, load_chain
 from .files import Fields, InputError, expect_kind, read_document, resolve_file
 
 __all__ = ["Target", "Case", "Pair", "load_case", "case_from_document", "make_case", "task_pairs",
-           "base_pose_from_document", "load_state", "state_from_document", "joint_angles",
+           "base_pose_from_document", "base_pose_from_plan", "load_state", "state_from_document", "joint_angles",
            "chain_file", "project_rotation", "ERROR_KINDS"]
 
 ERROR_KINDS = ("pose", "position", "attitude")
@@ -292,4 +292,23 @@ def base_pose_from_document(path: Path, doc: dict) -> np.ndarray | None:
     R, _ = project_rotation(T[:3, :3], source=f.source, where="base_T_inertial_m")
     T = T.copy()
     T[:3, :3] = R
+    _check_translation(T, f.source, "base_T_inertial_m")
+    return T
+
+
+def base_pose_from_plan(path: Path, doc: dict) -> np.ndarray | None:
+    """The base's inertial pose (4x4, metres) at the end of an earlier plan: its plan.json's
+    ``free_floating.base_rotation_final`` and ``base_position_final_m``; None for a plan.json
+    without a ``free_floating`` record. The rotation must be one (projected onto SO(3))."""
+    if doc.get("free_floating") is None:
+        return None
+    f = Fields(path, doc.get("free_floating"), "free_floating")
+    if not isinstance(f.table, dict):
+        raise f.error(None, "must be a table")
+    R = f.array("base_rotation_final", (3, 3))
+    p = f.array("base_position_final_m", (3,))
+    R, _ = project_rotation(R, source=f.source, where=f.name("base_rotation_final"))
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, p
+    _check_translation(T, f.source, f.name("base_position_final_m"))
     return T

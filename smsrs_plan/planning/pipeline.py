@@ -31,8 +31,8 @@ from ..model.result import Result
 
 from ..ik.nearest import nearest_solution
 from ..ik.solve import IKResult, check_options, default_compiled, result_at, solve_fitness
-from ..model.cases import (Case, base_pose_from_document, case_from_document, chain_file,
-                           joint_angles, state_from_document)
+from ..model.cases import (Case, base_pose_from_document, base_pose_from_plan, case_from_document,
+                           chain_file, joint_angles, state_from_document)
 from ..model.chain import Chain, load_chain
 from ..model import bounds
 from ..model.files import Fields, InputError, printable, read_document, resolve_file
@@ -101,7 +101,8 @@ class PlanResult(Result):
       ``timing_s`` (ik, path, trajectory, total; attitude with keep/target)
     - ``base_attitude`` (free, keep, target); ``free_floating``: the base's motion in Σ_I along
       the trajectory (:func:`~smsrs_plan.planning.free_floating.free_floating_report`), with
-      ``R_start``/``p_start_m`` (the start state's ``base_T_inertial_m``, else the identity),
+      ``R_start``/``p_start_m`` (the start state's ``base_T_inertial_m``; for a start that is an
+      earlier plan, plan.json or PlanResult, where that plan left the base; else the identity),
       ``R_goal`` and ``goal_matches`` (keep/target), ``attitude_path`` (keep/target: the
       AttitudePathResult) and ``free_reference`` (keep/target: duration, joint path length and
       base attitude change of the free motion, for comparison)
@@ -360,10 +361,14 @@ def plan(start, goal, *, chain: Chain | str | os.PathLike | None = None,
         T_base0 = T_base0 if T_given is None else T_given
     elif s_kind == "plan":
         q_start, start_ep = _plan_endpoint(s_path, s_doc, chain, margin)
+        T_given = base_pose_from_plan(s_path, s_doc)  # where the earlier plan left the base
+        T_base0 = T_base0 if T_given is None else T_given
     elif s_kind == "result":
         q_start = np.array(s_doc.q_goal_rad, dtype=float)
         _check_state(chain, q_start, "start (PlanResult)", "start", margin, field=None)
         start_ep = Endpoint(name=s_doc.goal.name, kind="plan", source="(PlanResult)", q_rad=q_start)
+        ff = s_doc.free_floating
+        T_base0[:3, :3], T_base0[:3, 3] = ff.R_final, ff.p_final_m
     elif s_kind == "array":
         q_start, start_ep = _array_endpoint(start, chain, "start", margin)
     else:
@@ -549,8 +554,13 @@ def describe_plan(res: PlanResult) -> str:
 def _describe_free_floating(res: PlanResult) -> list[str]:
     ff = res.free_floating
     R0, Rf = ff.R_start, ff.R_final
-    lines = [f"free-floating base ({res.base_attitude}; inertial frame, the base starts at "
-             f"{'the identity' if np.allclose(R0, np.eye(3)) else 'the start state attitude'}): "
+    if res.start.kind == "plan":
+        where = "starts where the earlier plan left it"
+    elif np.allclose(R0, np.eye(3)) and np.allclose(ff.p_start_m, 0.0):
+        where = "starts at the identity"
+    else:
+        where = "starts at the start state's base_T_inertial_m"
+    lines = [f"free-floating base ({res.base_attitude}; inertial frame, the base {where}): "
              f"turns {rotation_angle_deg(R0.T @ Rf):.3f} deg, moves "
              f"{np.linalg.norm(ff.p_final_m - ff.p_start_m) * 1e3:.1f} mm; peak rate "
              f"{math.degrees(ff.base_rate_rad_s.max()):.2f} deg/s; holding it still instead "

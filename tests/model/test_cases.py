@@ -141,3 +141,20 @@ def test_states(tmp_path, chain):
     js = tmp_path / "state.json"
     js.write_text('{"q_deg": [' + ",".join(["10"] * 24) + "]}")
     np.testing.assert_allclose(load_state(js, chain), np.full(24, math.radians(10)))
+
+
+def test_base_pose_of_a_state_is_checked(tmp_path):
+    from smsrs_plan.model.cases import base_pose_from_document
+    T = np.eye(4)
+    T[:3, 3] = [1.0, -2.0, 0.5]
+    np.testing.assert_array_equal(base_pose_from_document(tmp_path / "s.toml",
+                                                          {"base_T_inertial_m": T.tolist()}), T)
+    assert base_pose_from_document(tmp_path / "s.toml", {"q_deg": [0.0]}) is None
+    far = T.copy()
+    far[0, 3] = 1e6
+    with pytest.raises(InputError, match=r"base_T_inertial_m.*from the inertial origin"):
+        base_pose_from_document(tmp_path / "s.toml", {"base_T_inertial_m": far.tolist()})
+    bottom = T.copy()
+    bottom[3, 0] = 1.0
+    with pytest.raises(InputError, match=r"base_T_inertial_m.*bottom row"):
+        base_pose_from_document(tmp_path / "s.toml", {"base_T_inertial_m": bottom.tolist()})

@@ -44,6 +44,34 @@ def test_the_way_back_starts_where_the_plan_ended(forward):
                                rtol=0, atol=1e-9)
 
 
+def test_the_way_back_starts_where_the_plan_left_the_base(forward):
+    """The base's inertial pose carries over from the plan.json; and as the base's motion depends
+    only on the geometric path, the same straight segment driven back returns it home."""
+    _, (there, back) = forward
+    ff_there, ff_back = there["free_floating"], back["free_floating"]
+    assert ff_there["base_attitude_change_deg"] > 1.0  # the way there turns the base
+    np.testing.assert_allclose(ff_back["base_rotation_start"], ff_there["base_rotation_final"],
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ff_back["base_position_start_m"], ff_there["base_position_final_m"],
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ff_back["base_rotation_final"], np.eye(3), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(ff_back["base_position_final_m"], np.zeros(3), rtol=0, atol=1e-6)
+
+
+def test_plan_json_with_a_bad_base_pose_is_refused(forward, tmp_path, capsys):
+    root, (there, _) = forward
+    R = np.array(there["free_floating"]["base_rotation_final"])
+    doc = json.loads(json.dumps(there))
+    doc["free_floating"]["base_rotation_final"] = (2 * R).tolist()
+    bad = tmp_path / "plan.json"
+    bad.write_text(json.dumps(doc))
+    out = tmp_path / "o"
+    assert cli.main(["plan", "--from", str(bad), "--to", "current", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "free_floating.base_rotation_final" in err[0] and "orthonormal" in err[0]
+    assert not out.exists()
+
+
 def test_default_out_folder_is_named_after_the_plans_goal(forward, tmp_path, monkeypatch):
     root, _ = forward
     monkeypatch.chdir(tmp_path)
@@ -87,6 +115,9 @@ def test_api_takes_joint_arrays_and_results():
     np.testing.assert_array_equal(back.q_start_rad, res.q_goal_rad)
     np.testing.assert_array_equal(back.trajectory.q_rad[-1], q_start)
     assert back.ik is None and back.check.certified
+    # the base starts where the first plan left it
+    np.testing.assert_array_equal(back.free_floating.R_start, res.free_floating.R_final)
+    np.testing.assert_array_equal(back.free_floating.p_start_m, res.free_floating.p_final_m)
 
 
 def test_api_rejects_bad_arrays():
