@@ -64,19 +64,6 @@ LM_CLEARANCE_M = 1e-3  # the collision rows push every moving pair to at least t
 COST_FLOOR = 1e-30   # rᵀr this low: the paper fitness is ~1e-15, below ftol (1e-14): stop
 
 
-try:  # np.linalg.solve's own kernel: the wrapper's checks and error state cost ~3 of its 8 us
-    from numpy.linalg import _umath_linalg
-
-    def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """``np.linalg.solve(A, b)`` for a float (n, n) ``A`` and (n,) ``b``: the same kernel,
-        the same values (A + μI is positive definite here: never singular)."""
-        return _umath_linalg.solve1(A, b, signature="dd->d")
-
-    _solve(np.eye(2), np.ones(2))
-except (ImportError, AttributeError, TypeError):  # another numpy: its public function
-    _solve = np.linalg.solve
-
-
 def _residual(model: SymbolicModel, collisions: bool = True) -> tuple[ca.SX, int]:
     """(residual, number of task rows): task rows first, then (``collisions``) one collision
     row per moving pair."""
@@ -207,7 +194,7 @@ def levenberg_marquardt(fitness: Fitness, q0_rad: np.ndarray, *, max_iter: int =
             reason = "floor"
             break
         mu = lam * cost + 1e-14 * scale
-        h = _solve(A + mu * eye, -g)
+        h = np.linalg.solve(A + mu * eye, -g)
         if bounded:
             # joints at a limit that the step pushes outward stay there for this step
             frozen = (at_lo & (h < 0)) | (at_hi & (h > 0))
@@ -215,7 +202,7 @@ def levenberg_marquardt(fitness: Fitness, q0_rad: np.ndarray, *, max_iter: int =
                 free = ~frozen
                 h = np.zeros(n)
                 Af = A[np.ix_(free, free)]
-                h[free] = _solve(Af + mu * np.eye(Af.shape[0]), -g[free])
+                h[free] = np.linalg.solve(Af + mu * np.eye(Af.shape[0]), -g[free])
         q_new = np.minimum(np.maximum(q + h, lo), hi)  # np.clip, without its overhead
         step = q_new - q
         if not step.any():
