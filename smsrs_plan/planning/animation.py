@@ -3,9 +3,12 @@
 The 3D chain moves along the trajectory's samples: modules as cubes with their attitude (base
 grey, side a blue, side b orange), the chain as a line through the module centres, and the
 closest pair of modules that move relative to each other joined by a red line labelled with its
-clearance. The corner says the time, the clearance and the pair. The axes are fixed over the
-whole motion (equal scale on x, y, z in the base frame Σ_b, metres), so what moves on screen is
-what moves in the base frame.
+clearance. The corner says the time, the clearance, the pair and how far the base has turned.
+The film is drawn in the inertial frame Σ_I: each sample's module poses in Σ_b are carried by
+the base's pose there (``res.free_floating.poses``, the free-floating motion the plan reports),
+so the satellite turns and drifts on screen as it does in orbit. The axes are fixed over the
+whole motion (equal scale on x, y, z, metres): the inertial axes at the origin, and the base
+frame's axes moving with the base.
 
 Cost and proportion: each frame is one Agg render of the 3D axes (benchmarks/animation_time.py
 prints the time per frame and for current → case1). The film plays at :data:`FPS` frames a
@@ -35,7 +38,8 @@ from .figures import (AXIS_COLOUR, SIDE_COLOUR, chain_order, cube_faces, screen_
                       spread_labels)
 from .pipeline import PlanResult
 
-__all__ = ["FPS", "MAX_FRAMES", "SIZE_PX", "frame_samples", "closest_moving_pairs", "animation_file", "write_animation"]
+__all__ = ["FPS", "MAX_FRAMES", "SIZE_PX", "frame_samples", "closest_moving_pairs", "inertial_poses",
+           "animation_file", "write_animation"]
 
 FPS = 10
 MAX_FRAMES = 120
@@ -121,13 +125,25 @@ class _Mp4Writer(animation.FFMpegWriter):
         self._proc.stdin.write(self._blit.rgb().convert("RGBA").tobytes())
 
 
+def inertial_poses(res: PlanResult, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """At the trajectory samples ``idx``: the base's pose in Σ_I (len(idx), 4, 4) from the
+    plan's free-floating report, and every module's pose in Σ_I (len(idx), modules, 4, 4),
+    metres: the module frames of Σ_b carried by the base's pose."""
+    base = res.free_floating.poses
+    T_base = np.tile(np.eye(4), (len(idx), 1, 1))
+    T_base[:, :3, :3], T_base[:, :3, 3] = base.R[idx], base.p_m[idx]
+    in_base = np.array([module_poses(res.chain, q) for q in res.trajectory.q_rad[idx]])
+    return T_base, np.einsum("fij,fmjk->fmik", T_base, in_base)
+
+
 def animation_file(res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRAMES,
                    prefer_mp4: bool = True) -> tuple[str, bytes]:
     """``(file name, content)`` of the plan's film: ``animation.mp4`` with ffmpeg, else ``.gif``."""
     chain, tr = res.chain, res.trajectory
     idx, stride = frame_samples(tr.t_s, fps=fps, max_frames=max_frames)
     Q, t = tr.q_rad[idx], tr.t_s[idx]
-    poses = np.array([module_poses(chain, q) for q in Q])  # (frames, modules, 4, 4)
+    T_base, poses = inertial_poses(res, idx)
+    turned_deg = res.free_floating.poses.attitude_change_deg[idx]
     pairs = module_pairs(chain)
     k_pair, clearance = closest_moving_pairs(chain, Q)
 
@@ -141,13 +157,17 @@ def animation_file(res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRA
         getattr(ax, f"set_{axis}lim")(c - half, c + half)
     ax.set_box_aspect((1, 1, 1), zoom=1.75)
     ax.view_init(elev=22, azim=-60)
-    # no panes, grid or tick labels (their text was most of a frame's drawing time): the base
-    # frame's axes, 1 m long, give the orientation and the scale
+    # no panes, grid or tick labels (their text was most of a frame's drawing time): the
+    # inertial axes (thin, dashed) and the base frame's (moving with the base), 1 m long, give
+    # the orientation and the scale
     ax.set_axis_off()
+    base_axes = []
     for k, (axis, colour) in enumerate(zip("xyz", AXIS_COLOUR)):
         tip = np.eye(3)[k]
-        ax.plot(*np.c_[np.zeros(3), tip], color=colour, lw=1.2)
-        ax.text(*(1.12 * tip), f"{axis}_b", color=colour, fontsize=8, ha="center")
+        ax.plot(*np.c_[np.zeros(3), tip], color=colour, lw=0.8, ls="--")
+        ax.text(*(1.12 * tip), f"{axis}_I", color=colour, fontsize=8, ha="center")
+        (moving,) = ax.plot([], [], [], color=colour, lw=1.6)
+        base_axes.append(moving)
 
     order = chain_order(chain)
     edges = [2 * m.radius_m / math.sqrt(3) for m in chain.modules]
@@ -170,7 +190,8 @@ def animation_file(res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRA
                         for s, lab in (("base", "base"), ("a", "side a"), ("b", "side b"))]
                + [Line2D([], [], color="tab:red", lw=2.2,
                          label="closest pair that moves relative to each other"),
-                  Line2D([], [], color="0.3", lw=1.2, label="base frame axes, 1 m")],
+                  Line2D([], [], color="0.3", lw=1.6, label="base frame axes, 1 m"),
+                  Line2D([], [], color="0.3", lw=0.8, ls="--", label="inertial axes")],
                loc="lower center", ncol=4, fontsize=8, frameon=False)
     names = chain.module_names
 
@@ -179,6 +200,9 @@ def animation_file(res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRA
         for i, poly in enumerate(cubes):
             poly.set_verts(cube_faces(T[i], edges[i]))
         line.set_data_3d(*T[order, :3, 3].T)
+        o, Rb = T_base[f, :3, 3], T_base[f, :3, :3]
+        for k, moving in enumerate(base_axes):
+            moving.set_data_3d(*np.c_[o, o + Rb[:, k]])
         i, j = pairs[k_pair[f]]
         pi, pj = T[i, :3, 3], T[j, :3, 3]
         gap.set_data_3d(*np.c_[pi, pj])
@@ -188,9 +212,9 @@ def animation_file(res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRA
             text.set_position(at[k])
             text.set_color("tab:red" if k in (i, j) else "0.1")
         corner.set_text(f"t = {t[f]:5.2f} s\nclosest moving pair {names[i]}-{names[j]}: "
-                        f"{clearance[f] * 1e3:7.1f} mm")
+                        f"{clearance[f] * 1e3:7.1f} mm\nbase turned {turned_deg[f]:6.2f} deg")
 
-    blit = _Blit(fig, ax, cubes, [line, gap, *labels, corner])
+    blit = _Blit(fig, ax, cubes, [line, gap, *base_axes, *labels, corner])
     hold = max(0, round(HOLD_S * fps))
     frames = list(range(len(idx))) + [len(idx) - 1] * hold
     if prefer_mp4 and animation.writers.is_available("ffmpeg"):

@@ -9,8 +9,9 @@ import pytest
 from PIL import Image
 
 from smsrs_plan.model.kinematics import pair_clearances_m
+from smsrs_plan.model.kinematics import module_poses
 from smsrs_plan.planning.animation import (FPS, SIZE_PX, animation_file, closest_moving_pairs,
-                                           frame_samples)
+                                           frame_samples, inertial_poses)
 from smsrs_plan.planning.pipeline import plan
 
 
@@ -73,6 +74,22 @@ def test_marked_pair_is_the_closest_moving_pair(short_plan):
     assert 0 < varies.sum() < varies.size
     np.testing.assert_array_equal(clearance, C[:, varies].min(axis=1))
     assert np.all(varies[k]) and np.all(C[np.arange(len(Q)), k] == clearance)
+
+
+def test_film_is_drawn_in_the_inertial_frame(short_plan):
+    """The base turns as the joints move (free floating): the film's module poses are those of
+    the base frame carried by the base's pose the plan reports, the base itself where it is."""
+    res = short_plan
+    ff = res.free_floating
+    assert ff.poses.attitude_change_deg[-1] > 0.5  # this plan turns the base
+    last = len(res.trajectory.t_s) - 1
+    T_base, poses = inertial_poses(res, np.array([0, last]))
+    np.testing.assert_allclose(T_base[1, :3, :3], ff.R_final, atol=1e-15)
+    np.testing.assert_allclose(T_base[1, :3, 3], ff.p_final_m, atol=1e-15)
+    in_base = module_poses(res.chain, res.q_goal_rad)
+    np.testing.assert_allclose(poses[1], np.einsum("ij,mjk->mik", T_base[1], in_base), atol=1e-12)
+    base = res.chain.module_names.index("base")
+    np.testing.assert_allclose(poses[1, base], T_base[1], atol=1e-12)  # the base module is Σ_b
 
 
 @pytest.mark.skipif(not animation.writers.is_available("ffmpeg"), reason="ffmpeg not on the PATH")
