@@ -9,6 +9,12 @@ rest when it turns back (clipped to the joint's velocity limit). Each segment is
 state-to-state calculation (rest or that velocity, zero acceleration at the waypoints, time
 synchronisation), so velocity, acceleration and jerk stay within the chain's limits.
 
+A second family keeps one segment straight: segment s is timed with phase synchronisation and
+the waypoints at its ends are passed with velocity ``scale · v̄_s`` (parallel to it; scaled down
+as a whole where a joint would pass its limit), so along s the motion stays on the certified
+polyline and only the other segments bend (:data:`STRAIGHT_SCALES`). Near a start or goal that
+is close to contact, the bend of a time-synchronised first or last segment is what collides.
+
 The joints no longer keep one time profile per segment, so the motion leaves the straight
 segments between waypoints. That is why a candidate counts only when the *timed* motion itself is
 certified collision-free by :func:`~smsrs_plan.planning.motion_check.check_timed` and stays inside
@@ -31,9 +37,11 @@ from ..model.chain import Chain
 from .motion_check import MotionCheck, check_timed
 from .trajectory import TrajectoryResult, plan_trajectory, sampled_jerk
 
-__all__ = ["SCALES", "waypoint_velocities", "nonstop_segments", "plan_nonstop_trajectory"]
+__all__ = ["SCALES", "STRAIGHT_SCALES", "waypoint_velocities", "straight_segment_velocities",
+           "nonstop_segments", "plan_nonstop_trajectory"]
 
 SCALES = (4.0, 3.0, 2.0, 1.5, 1.0, 0.5, 0.25)  # waypoint-velocity scales tried; the shortest certified wins
+STRAIGHT_SCALES = (2.0, 1.0, 0.5, 0.25)  # the same, with one segment kept straight (module docstring)
 
 
 def waypoint_velocities(waypoints_rad: np.ndarray, segment_durations_s: np.ndarray,
@@ -51,10 +59,28 @@ def waypoint_velocities(waypoints_rad: np.ndarray, segment_durations_s: np.ndarr
     return V
 
 
-def nonstop_segments(waypoints_rad: np.ndarray, velocities_rad_s: np.ndarray,
-                     chain: Chain) -> list[Trajectory] | None:
+def straight_segment_velocities(waypoints_rad: np.ndarray, segment_durations_s: np.ndarray,
+                                velocity_max_rad_s: np.ndarray, segment: int,
+                                scale: float = 1.0) -> np.ndarray:
+    """(K+1, n) waypoint velocities (rad/s) that keep segment ``segment`` straight: at its two
+    ends (interior waypoints only) ``scale · v̄_segment``, parallel to it, shrunk as a whole to
+    99.9 % of the tightest velocity limit; the other interior waypoints as
+    :func:`waypoint_velocities`."""
+    W = np.atleast_2d(np.asarray(waypoints_rad, float))
+    V = waypoint_velocities(W, segment_durations_s, velocity_max_rad_s, scale)
+    along = (W[segment + 1] - W[segment]) / float(segment_durations_s[segment]) * scale
+    along = along / max(1.0, float(np.max(np.abs(along) / (0.999 * velocity_max_rad_s))))
+    for k in (segment, segment + 1):
+        if 0 < k < len(W) - 1:
+            V[k] = along
+    return V
+
+
+def nonstop_segments(waypoints_rad: np.ndarray, velocities_rad_s: np.ndarray, chain: Chain, *,
+                     phase_segments: tuple[int, ...] = ()) -> list[Trajectory] | None:
     """One ruckig trajectory per segment from (W_k, V_k, 0) to (W_{k+1}, V_{k+1}, 0), or None
-    when ruckig finds none."""
+    when ruckig finds none. Time synchronisation, phase synchronisation for the segments in
+    ``phase_segments`` (with end velocities parallel to the segment the motion stays on it)."""
     W = np.atleast_2d(np.asarray(waypoints_rad, float))
     n = W.shape[1]
     out = []
@@ -69,7 +95,7 @@ def nonstop_segments(waypoints_rad: np.ndarray, velocities_rad_s: np.ndarray,
         inp.max_velocity = chain.velocity_max_rad_s.tolist()
         inp.max_acceleration = chain.acceleration_max_rad_s2.tolist()
         inp.max_jerk = chain.jerk_max_rad_s3.tolist()
-        inp.synchronization = Synchronization.Time
+        inp.synchronization = Synchronization.Phase if k in phase_segments else Synchronization.Time
         traj = Trajectory(n)
         try:
             result = Ruckig(n).calculate(inp, traj)
@@ -105,41 +131,48 @@ def _within_position_limits(trajs: list[Trajectory], chain: Chain, tol_rad: floa
 
 def plan_nonstop_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: float = 0.1,
                             scales: tuple[float, ...] = SCALES,
+                            straight_scales: tuple[float, ...] = STRAIGHT_SCALES,
                             clearance_margin_m: float = 0.0) -> TrajectoryResult:
     """The shortest certified non-stop trajectory through ``waypoints_rad`` (see module docstring).
 
     Returns a :class:`~smsrs_plan.planning.trajectory.TrajectoryResult` with, besides its usual
     fields, ``mode`` (``nonstop``, or ``rest-to-rest`` when no candidate was certified or there
-    are no interior waypoints), ``waypoint_velocities_rad_s`` (K+1, n), ``scale``,
+    are no interior waypoints), ``waypoint_velocities_rad_s`` (K+1, n), ``scale`` and
+    ``straight_segment`` (the winner's; None: no segment kept straight),
     ``rest_to_rest_duration_s`` (the rest-to-rest trajectory through the same waypoints),
     ``timed_check`` (the :class:`~smsrs_plan.planning.motion_check.MotionCheck` of the timed
     motion; for rest-to-rest the motion is the polyline, certified by the caller) and
-    ``candidates`` (per scale: duration, certified, why not).
+    ``candidates`` (per candidate: scale, straight segment, duration, certified, why not).
+    ``scales`` / ``straight_scales``: the two families' scales (module docstring).
     """
     rest = plan_trajectory(waypoints_rad, chain, dt_s=dt_s)
     W = rest.waypoints_rad
     base = dict(mode="rest-to-rest", waypoint_velocities_rad_s=np.zeros_like(W), scale=0.0,
+                straight_segment=None,
                 rest_to_rest_duration_s=rest.duration_s, timed_check=None, candidates=[])
     if len(W) < 3:
         rest.update(base)
         return rest
     durations_rest = np.asarray(rest.segment_durations_s)
-    timed = []  # (candidate entry, V, trajs, durations) of every scale ruckig could time
+    vmax = chain.velocity_max_rad_s
+    tries = [(scale, None, waypoint_velocities(W, durations_rest, vmax, scale)) for scale in scales]
+    tries += [(scale, k, straight_segment_velocities(W, durations_rest, vmax, k, scale))
+              for k in range(len(W) - 1) for scale in straight_scales]
+    timed = []  # (candidate entry, V, trajs, durations) of every candidate ruckig could time
     candidates = []
-    for scale in scales:
-        V = waypoint_velocities(W, durations_rest, chain.velocity_max_rad_s, scale)
-        trajs = nonstop_segments(W, V, chain)
+    for scale, straight, V in tries:
+        trajs = nonstop_segments(W, V, chain, phase_segments=() if straight is None else (straight,))
+        entry = {"scale": scale, "straight_segment": straight, "duration_s": None,
+                 "certified": False, "why": "ruckig found no segment"}
+        candidates.append(entry)
         if trajs is None:
-            candidates.append({"scale": scale, "duration_s": None, "certified": False,
-                               "why": "ruckig found no segment"})
             continue
         durations = np.array([tr.duration for tr in trajs])
-        entry = {"scale": scale, "duration_s": float(durations.sum()), "certified": False,
-                 "why": "not checked: a shorter candidate is certified"}
-        candidates.append(entry)
+        entry.update(duration_s=float(durations.sum()),
+                     why="not checked: a shorter candidate is certified")
         timed.append((entry, V, trajs, durations))
     best = None
-    # shortest first (stable: equal durations keep the order of ``scales``); the first certified wins
+    # shortest first (stable: equal durations keep the order of ``tries``); the first certified wins
     for entry, V, trajs, durations in sorted(timed, key=lambda c: c[0]["duration_s"]):
         if not _within_position_limits(trajs, chain):
             entry["why"] = "leaves the joint limits"
@@ -152,13 +185,13 @@ def plan_nonstop_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: fl
         entry["certified"] = check.certified
         entry["why"] = check.message
         if check.certified:
-            best = (total, entry["scale"], V, trajs, durations, starts, at, check)
+            best = (total, entry, V, trajs, durations, starts, at, check)
             break
     if best is None:
         base["candidates"] = candidates
         rest.update(base)
         return rest
-    total, scale, V, trajs, durations, starts, at, check = best
+    total, winner, V, trajs, durations, starts, at, check = best
     # the sample grid of plan_trajectory: period dt_s, the last sample at rest at or after the end
     t = np.round(np.arange(int(np.ceil(total / dt_s - 1e-9)) + 1) * dt_s, 12)
     Q, Vs, A = at(np.minimum(t, total))
@@ -172,5 +205,6 @@ def plan_nonstop_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: fl
         segment_durations_s=durations.tolist(), segment_start_s=starts.tolist(),
         waypoints_rad=W, dt_s=float(dt_s),
         independent_min_durations_s=[list(tr.independent_min_durations) for tr in trajs],
-        mode="nonstop", waypoint_velocities_rad_s=V, scale=float(scale),
+        mode="nonstop", waypoint_velocities_rad_s=V, scale=float(winner["scale"]),
+        straight_segment=winner["straight_segment"],
         rest_to_rest_duration_s=rest.duration_s, timed_check=check, candidates=candidates)

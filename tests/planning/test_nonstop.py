@@ -76,6 +76,27 @@ def test_detour_plan_comes_close_to_the_straight_motions_time(detour_plan, chain
     assert bound <= res.trajectory.duration_s < 1.3 * bound
 
 
+def test_a_straight_segment_saves_the_nonstop_motion_near_contact(chain):
+    """tests/data/near_contact_*: every time-synchronised candidate bends the first segment into
+    a contact; keeping that segment straight (phase synchronisation, waypoint velocity parallel
+    to it) passes the waypoint without stopping, certified, and on the certified polyline."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = plan(DATA / "near_contact_start.toml", DATA / "near_contact_goal.toml")
+    tr = res.trajectory
+    assert tr.mode == "nonstop" and tr.straight_segment is not None
+    assert tr.duration_s < tr.rest_to_rest_duration_s and res.check.certified
+    bent = [c for c in tr.candidates if c["straight_segment"] is None]
+    assert bent and not any(c["certified"] for c in bent)
+    k = tr.straight_segment
+    W = tr.waypoints_rad
+    inside = (tr.t_s > tr.segment_start_s[k]) & (tr.t_s < tr.segment_start_s[k] + tr.segment_durations_s[k])
+    d = W[k + 1] - W[k]
+    s = (tr.q_rad[inside] - W[k]) @ d / (d @ d)
+    np.testing.assert_allclose(tr.q_rad[inside], W[k] + s[:, None] * d, atol=1e-9)
+    assert np.all(pair_clearances_m(chain, tr.q_rad).min(axis=1) > 0)
+
+
 def test_rest_to_rest_stays_selectable(chain):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
