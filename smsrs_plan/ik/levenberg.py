@@ -110,9 +110,11 @@ def residual_jacobian(model: SymbolicModel, compiled: bool | str = True,
     Compiled C when ``compiled`` and a compiler is there (else the CasADi virtual machine);
     ``compiled=WHEN_CACHED``: compiled C if its library is already cached and the structure is
     solved again (:func:`~smsrs_plan.model.fitness.repeated`), else the virtual machine (the
-    same values bit for bit; no compiler run)."""
+    same values bit for bit; no compiler run). The collision rows' function stays on the
+    virtual machine there: about one solve in a hundred uses it, for a few steps, and looking
+    for its library (its probe values and loading it) cost ~4 ms."""
     if compiled == WHEN_CACHED:
-        if not repeated(model):
+        if collisions or not repeated(model):
             return _vm_function(model, collisions)
         return _when_cached(model, collisions).function()
     return _compiled_function(model, collisions) if compiled else _vm_function(model, collisions)
