@@ -13,11 +13,13 @@ overlapping modules goes on from there with the collision rows. Its Jacobian com
 CasADi's algorithmic differentiation of the one symbolic chain (:mod:`smsrs_plan.model.kinematics`,
 through :class:`~smsrs_plan.model.fitness.SymbolicModel`); the targets are a parameter, so the
 function is built once per chain and task structure (a few ms) and called through a CasADi
-buffer (no conversion per call). It runs on the CasADi virtual machine unless the fitness is
-compiled (``solve_ik(..., compiled=True)``): then it is compiled C (:mod:`smsrs_plan.model.compiled`,
-cached on disk). Measured: one residual-and-Jacobian call 71 us on the VM, 4 us compiled with
-``-O3``, but gcc takes 1.5-8 s per new task structure, so the default stays the VM (a solve
-costs ~10-15 % more on it, benchmarks/peers.py).
+buffer (no conversion per call). It is compiled C (:mod:`smsrs_plan.model.compiled`, cached on
+disk) when the fitness is compiled (``solve_ik(..., compiled=True)``: built on first use) and,
+by ``fast``'s default (``compiled="cached"``), when that library is already in the cache;
+otherwise it runs on the CasADi virtual machine, with the same values bit for bit. Measured
+through the buffer: one call of the task rows' residual and Jacobian 13-20 us on the VM, ~2 us
+compiled with ``-O3``; gcc takes 1.5-8 s per new task structure, so the default never runs it.
+The loop itself costs ~30 us a step in numpy (a 24x24 solve, the limit masks, the gain ratio).
 
 Why not IPOPT for this step: on a reachable target the least-squares problem has a zero
 residual and a Gauss–Newton step converges quadratically; an IPOPT solve pays its set-up, the
@@ -47,8 +49,8 @@ import functools
 import casadi as ca
 import numpy as np
 
-from ..model.compiled import compile_function
-from ..model.fitness import Fitness, SymbolicModel
+from ..model.compiled import WhenCached, compile_function
+from ..model.fitness import WHEN_CACHED, Fitness, SymbolicModel, repeated
 from .nlp import scored_terms
 
 __all__ = ["residual_jacobian", "task_rows", "levenberg_marquardt", "LM_MAX_ITER", "STALL_RATIO",
@@ -82,19 +84,40 @@ def _residual(model: SymbolicModel, collisions: bool = True) -> tuple[ca.SX, int
 
 
 @functools.lru_cache(maxsize=64)
-def residual_jacobian(model: SymbolicModel, compiled: bool = True,
+def _vm_function(model: SymbolicModel, collisions: bool) -> ca.Function:
+    r, _ = _residual(model, collisions)
+    J = ca.densify(ca.jacobian(r, model.q))
+    name = f"smsrs_lm_{len(model.pair_modules)}_{model.kind}{'_collisions' if collisions else ''}"
+    return ca.Function(name, [model.q, model.target], [r, J], ["q_rad", "target"], ["r", "J"])
+
+
+@functools.lru_cache(maxsize=64)
+def _compiled_function(model: SymbolicModel, collisions: bool) -> ca.Function:
+    return (compile_function(_vm_function(model, collisions), index=True)
+            or _vm_function(model, collisions))
+
+
+@functools.lru_cache(maxsize=64)
+def _when_cached(model: SymbolicModel, collisions: bool) -> WhenCached:
+    return WhenCached(_vm_function(model, collisions))
+
+
+def residual_jacobian(model: SymbolicModel, compiled: bool | str = True,
                       collisions: bool = True) -> ca.Function:
     """``(q_rad, target) → (r, J)``: the residual and its exact Jacobian (dense); the first
     :func:`task_rows` rows are the task's, the others the collision hinges (m).
 
-    Compiled C when ``compiled`` and a compiler is there (else the CasADi virtual machine)."""
-    r, _ = _residual(model, collisions)
-    J = ca.densify(ca.jacobian(r, model.q))
-    name = f"smsrs_lm_{len(model.pair_modules)}_{model.kind}{'_collisions' if collisions else ''}"
-    fun = ca.Function(name, [model.q, model.target], [r, J], ["q_rad", "target"], ["r", "J"])
-    if compiled:
-        return compile_function(fun) or fun
-    return fun
+    Compiled C when ``compiled`` and a compiler is there (else the CasADi virtual machine);
+    ``compiled=WHEN_CACHED``: compiled C if its library is already cached and the structure is
+    solved again (:func:`~smsrs_plan.model.fitness.repeated`), else the virtual machine (the
+    same values bit for bit; no compiler run). The collision rows' function stays on the
+    virtual machine there: about one solve in a hundred uses it, for a few steps, and looking
+    for its library (its probe values and loading it) cost ~4 ms."""
+    if compiled == WHEN_CACHED:
+        if collisions or not repeated(model):
+            return _vm_function(model, collisions)
+        return _when_cached(model, collisions).function()
+    return _compiled_function(model, collisions) if compiled else _vm_function(model, collisions)
 
 
 def task_rows(model: SymbolicModel) -> int:
@@ -103,13 +126,15 @@ def task_rows(model: SymbolicModel) -> int:
 
 
 class _Evaluator:
-    """Calls a ``(q, target) → (r, J)`` function through its buffer: no conversion per call."""
+    """Calls a ``(q, target) → (r, J)`` function through its buffer: no conversion per call.
+    One per function, shared by the tasks of its structure (:func:`evaluator` sets the target);
+    not for concurrent use from several threads."""
 
-    def __init__(self, fun: ca.Function, target: np.ndarray):
+    def __init__(self, fun: ca.Function):
         self.n = fun.size1_in(0)
         self.m = fun.size1_out(0)
         self.q = np.zeros(self.n)
-        self.target = np.ascontiguousarray(target, dtype=float)
+        self.target = np.zeros(fun.nnz_in(1))
         self.r = np.zeros(self.m)
         self.J_T = np.zeros((self.n, self.m))  # CasADi stores column-major: J.T row-major
         buffer, self.run = fun.buffer()
@@ -126,18 +151,20 @@ class _Evaluator:
 
 
 @functools.lru_cache(maxsize=64)
-def _evaluator(model: SymbolicModel, compiled: bool, collisions: bool, target: bytes) -> _Evaluator:
-    return _Evaluator(residual_jacobian(model, compiled, collisions), np.frombuffer(target))
+def _evaluator(fun: ca.Function) -> _Evaluator:
+    return _Evaluator(fun)
 
 
-def evaluator(fitness: Fitness, compiled: bool = True, collisions: bool = True) -> _Evaluator:
-    """The residual/Jacobian evaluator of ``fitness``'s task (cached per model and target)."""
-    return _evaluator(fitness.model, compiled, collisions,
-                      np.ascontiguousarray(fitness.target, float).tobytes())
+def evaluator(fitness: Fitness, compiled: bool | str = True, collisions: bool = True) -> _Evaluator:
+    """The residual/Jacobian evaluator of ``fitness``'s task: the one of its function (cached),
+    set to its target."""
+    ev = _evaluator(residual_jacobian(fitness.model, compiled, collisions))
+    ev.target[:] = fitness.target
+    return ev
 
 
 def levenberg_marquardt(fitness: Fitness, q0_rad: np.ndarray, *, max_iter: int = LM_MAX_ITER,
-                        compiled: bool = True, collisions: bool = True) -> tuple[np.ndarray, dict]:
+                        compiled: bool | str = True, collisions: bool = True) -> tuple[np.ndarray, dict]:
     """Levenberg–Marquardt from ``q0_rad`` (clipped to the limits) on the least-squares residual
     (``collisions=False``: the task rows alone, ~2x cheaper per step).
 
@@ -156,27 +183,31 @@ def levenberg_marquardt(fitness: Fitness, q0_rad: np.ndarray, *, max_iter: int =
     A, g = J.T @ J, J.T @ r
     # μ = λ·rᵀr (Yamashita & Fukushima): the damping vanishes with the residual, faster than
     # JᵀJ does at a singular target, so Gauss-Newton's rate survives on the workspace boundary
-    lam = 1e-3 * max(float(np.max(np.diag(A))), 1e-12) / max(cost, 1e-300)
     scale = max(float(np.max(np.diag(A))), 1e-12)
+    lam = 1e-3 * scale / max(cost, 1e-300)
     nu = 2.0
     history = [cost]
     evaluations, reason = 1, "max_iter"
+    # which joints sit at a limit: looked at again only when q moves (an accepted step)
+    at_lo, at_hi = q <= lo, q >= hi
+    bounded = bool(at_lo.any() or at_hi.any())
     for _ in range(max_iter):
         if cost <= COST_FLOOR:
             reason = "floor"
             break
         mu = lam * cost + 1e-14 * scale
         h = np.linalg.solve(A + mu * eye, -g)
-        # joints at a limit that the step pushes outward stay there for this step
-        frozen = ((q <= lo) & (h < 0)) | ((q >= hi) & (h > 0))
-        if frozen.any():
-            free = ~frozen
-            h = np.zeros(n)
-            Af = A[np.ix_(free, free)]
-            h[free] = np.linalg.solve(Af + mu * np.eye(Af.shape[0]), -g[free])
-        q_new = np.clip(q + h, lo, hi)
+        if bounded:
+            # joints at a limit that the step pushes outward stay there for this step
+            frozen = (at_lo & (h < 0)) | (at_hi & (h > 0))
+            if frozen.any():
+                free = ~frozen
+                h = np.zeros(n)
+                Af = A[np.ix_(free, free)]
+                h[free] = np.linalg.solve(Af + mu * np.eye(Af.shape[0]), -g[free])
+        q_new = np.minimum(np.maximum(q + h, lo), hi)  # np.clip, without its overhead
         step = q_new - q
-        if not np.any(step):
+        if not step.any():
             reason = "stalled"
             break
         r_new, J_new = ev(q_new)
@@ -187,6 +218,8 @@ def levenberg_marquardt(fitness: Fitness, q0_rad: np.ndarray, *, max_iter: int =
             rho = (cost - cost_new) / predicted if predicted > 0 else 0.0
             q, r, J, cost = q_new, r_new, J_new, cost_new
             A, g = J.T @ J, J.T @ r
+            at_lo, at_hi = q <= lo, q >= hi
+            bounded = bool(at_lo.any() or at_hi.any())
             lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
             history.append(cost)

@@ -51,8 +51,8 @@ import time
 import numpy as np
 from ..model.result import Result
 
-from ..model.fitness import Fitness, pair_terms
-from .levenberg import levenberg_marquardt
+from ..model.fitness import Fitness, count_solve, pair_terms
+from .levenberg import levenberg_marquardt, residual_jacobian
 from .polish import least_squares, polish
 
 __all__ = ["MultistartResult", "multistart", "SCREEN_OPTIONS", "POLISH_OPTIONS"]
@@ -104,7 +104,6 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
     by IPOPT (there it counts as an independent start).
     """
     t0 = time.perf_counter()
-    rng = np.random.default_rng([seed, 2])
     lo, hi = fitness.lower_rad, fitness.upper_rad
     options = {**(ipopt_options or {}), **SCREEN_OPTIONS, **(screen_options or {})}
     screened: list[tuple[float, np.ndarray]] = []
@@ -150,6 +149,7 @@ def multistart(fitness: Fitness, *, seed: int = 0, ftol: float = 1e-14, max_star
                                     success=True, message="fitness tolerance reached",
                                     lm_iterations=lm["iterations"],
                                     timing_s={"screen": time.perf_counter() - t0, "polish": 0.0})
+    rng = np.random.default_rng([seed, 2])  # stage 1's stream (made only when it runs: ~15 us)
     starts = _starts(fitness, rng, n_sample, min_distance_rad)
     if guess is not None:
         starts = itertools.chain([guess], starts)
@@ -212,6 +212,13 @@ def _levenberg_stage(fitness: Fitness, seed: int, ftol: float, lm_starts: int,
     Returns ({"q", "f": best point and paper fitness, "log", "iterations"}, zero-residual
     points whose modules overlap)."""
     rng = np.random.default_rng([seed, 3])
+    if count_solve(fitness.model) == 2 and fitness.compiled is not True:
+        # a task structure solved again: its collision rows' function is built now (~7 ms, once
+        # a process; cached), not in whichever later solve first meets the task with
+        # overlapping modules (measured: that solve took 7-9 ms instead of ~1.5). Not in the
+        # first solve: a structure solved once (a command, random tasks) never pays for it
+        # unless it needs it.
+        residual_jacobian(fitness.model, fitness.compiled, True)
     best_q, best_f, log, colliding, total = None, math.inf, [], [], 0
     residual_starts = 0
     starts = _starts(fitness, rng, LM_POOL, min_distance_rad, uniform_every=False)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import weakref
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -30,10 +31,10 @@ import numpy as np
 from .bounds import check_q
 from .cases import Case, Pair
 from .chain import Chain, load_chain
-from .compiled import compile_function
-from .kinematics import Kinematics, kinematics, module_poses
+from .compiled import WhenCached, compile_function
+from .kinematics import Kinematics, PointCall, kinematics, module_poses
 
-__all__ = ["COLLISION_PENALTY", "TARGET_SIZE", "Fitness", "build_fitness", "SymbolicModel",
+__all__ = ["COLLISION_PENALTY", "TARGET_SIZE", "WHEN_CACHED", "Fitness", "build_fitness", "SymbolicModel",
            "symbolic_model", "pose_weight", "attitude_weight", "pair_errors", "pair_terms",
            "target_vector", "default_threads"]
 
@@ -43,6 +44,29 @@ THREADS_ENV = "SMSRS_PLAN_THREADS"  # overrides the thread count of the batched 
 MIN_THREADED = 512  # below this many points a batch runs on one thread (measured: starting
                     # the threads costs more than they save on a swarm of 40)
 TARGET_SIZE = 12    # per pair: desired R (9, row-major) and desired p (3)
+WHEN_CACHED = "cached"  # compiled=WHEN_CACHED: compiled C if its library is cached, never compile
+
+
+_SOLVES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()  # solves per SymbolicModel
+
+
+def count_solve(model: "SymbolicModel") -> int:
+    """Count one more solve of ``model``'s task structure in this process; return the count."""
+    n = _SOLVES.get(model, 0) + 1
+    _SOLVES[model] = n
+    return n
+
+
+def repeated(model: "SymbolicModel") -> bool:
+    """Whether ``model``'s task structure has been solved more than once in this process: from
+    then on WHEN_CACHED looks for compiled libraries (the look-up costs ~1 ms once; a structure
+    solved once, a command or a random task, stays on the virtual machine and never pays it)."""
+    return _SOLVES.get(model, 0) >= 2
+
+
+@functools.cache
+def _cpu_count() -> int:
+    return os.cpu_count() or 1  # measured ~30 us a call (it reads the system): once a process
 
 
 def default_threads() -> int:
@@ -56,7 +80,7 @@ def default_threads() -> int:
         if value < 1:
             raise ValueError(f"{THREADS_ENV} must be at least 1, not {value}")
         return value
-    return os.cpu_count() or 1
+    return _cpu_count()
 
 
 def pose_weight(f_R):
@@ -172,6 +196,13 @@ def _fitness_functions(model: SymbolicModel) -> tuple[ca.Function, ca.Function]:
     return full, scalar
 
 
+@functools.lru_cache(maxsize=64)
+def _point_calls(model: SymbolicModel) -> tuple[PointCall, PointCall]:
+    """The two fitness functions of :func:`_fitness_functions` through their buffers."""
+    full, scalar = _fitness_functions(model)
+    return PointCall(full), PointCall(scalar)
+
+
 def target_vector(pairs: list[Pair]) -> np.ndarray:
     """The parameter vector of the desired relative poses (row-major R, then p, per pair)."""
     return np.concatenate([np.r_[p.T_desired[:3, :3].ravel(), p.T_desired[:3, 3]] for p in pairs])
@@ -186,7 +217,10 @@ class Fitness:
 
     With ``compiled`` the batch runs as compiled C (:mod:`smsrs_plan.compiled`, chunks of
     :data:`CHUNK` points mapped over ``threads`` threads, default :func:`default_threads`); without a C compiler, or with
-    ``compiled=False``, on the CasADi virtual machine. Both give the same values. The mapped
+    ``compiled=False``, on the CasADi virtual machine. ``compiled=WHEN_CACHED``: compiled C when
+    its library is already in the cache and the task structure is solved again
+    (:func:`repeated`), else the virtual machine, never running the compiler
+    (:class:`~smsrs_plan.model.compiled.WhenCached`). All give the same values. The mapped
     functions and their buffers are shared per model and batch size: not for concurrent
     ``batch`` calls from several Python threads.
     """
@@ -197,7 +231,7 @@ class Fitness:
     model: SymbolicModel
     target: np.ndarray
     evaluations: int = 0
-    compiled: bool = True
+    compiled: bool | str = True  # True, False or WHEN_CACHED
     threads: int = field(default_factory=default_threads)
 
     @property
@@ -220,18 +254,21 @@ class Fitness:
     def __call__(self, q_rad: np.ndarray) -> float:
         q = check_q(q_rad, self.n_joints)
         self.evaluations += 1
-        return float(_fitness_functions(self.model)[1](q, self.target))
+        return float(_point_calls(self.model)[1](q, self.target)[0][0])
 
     def terms(self, q_rad: np.ndarray) -> tuple[float, float, float]:
         """(f, f_pose, f_ca) at one point; not counted as an evaluation."""
-        f, fp, fc = _fitness_functions(self.model)[0](check_q(q_rad, self.n_joints), self.target)
-        return float(f), float(fp), float(fc)
+        f, fp, fc = _point_calls(self.model)[0](check_q(q_rad, self.n_joints), self.target)
+        return float(f[0]), float(fp[0]), float(fc[0])
 
     def batch(self, Q_rad: np.ndarray) -> np.ndarray:
         Q = check_q(Q_rad, self.n_joints, "Q_rad", batch=True, finite=False)
         n = Q.shape[0]
         self.evaluations += n
-        chunk = compiled_chunk(self.model) if self.compiled else None
+        if self.compiled == WHEN_CACHED:
+            chunk = cached_chunk(self.model).compiled() if repeated(self.model) else None
+        else:
+            chunk = compiled_chunk(self.model) if self.compiled else None
         if chunk is None:
             return _evaluate(_mapped(self.model, n, self.threads), np.ascontiguousarray(Q),
                              self.target, n)
@@ -242,8 +279,8 @@ class Fitness:
 
     def clearances_m(self, q_rad: np.ndarray) -> np.ndarray:
         """Surface gap of every module pair (``model.module_pairs`` order), metres; < 0 overlaps."""
-        d2 = self.model.kin.sq_distance_function(check_q(q_rad, self.n_joints))
-        return np.sqrt(np.array(d2).ravel()) - self.model.min_distance
+        d2 = self.model.kin.sq_distance_call(check_q(q_rad, self.n_joints))[0]
+        return np.sqrt(d2) - self.model.min_distance
 
 
 def _evaluate(mapped: tuple, Q: np.ndarray, target: np.ndarray, n: int) -> np.ndarray:
@@ -264,11 +301,20 @@ def _mapped(model: SymbolicModel, n: int, threads: int) -> tuple:
     return _with_buffer(_fitness_functions(model)[1], n, threads, n)
 
 
+def _chunk_function(model: SymbolicModel) -> ca.Function:
+    return _fitness_functions(model)[1].map("smsrs_fitness_chunk", "serial", CHUNK, [1], [])
+
+
 @functools.lru_cache(maxsize=64)
 def compiled_chunk(model: SymbolicModel) -> ca.Function | None:
     """The fitness of CHUNK points (target shared) as compiled C, or None (no compiler)."""
-    return compile_function(_fitness_functions(model)[1].map("smsrs_fitness_chunk", "serial",
-                                                             CHUNK, [1], []))
+    return compile_function(_chunk_function(model), index=True)
+
+
+@functools.lru_cache(maxsize=64)
+def cached_chunk(model: SymbolicModel) -> WhenCached:
+    """The fitness of CHUNK points as compiled C when its library is cached (:class:`WhenCached`)."""
+    return WhenCached(_chunk_function(model))
 
 
 @functools.lru_cache(maxsize=256)
@@ -285,16 +331,19 @@ def _with_buffer(fun: ca.Function, calls: int, threads: int, points: int) -> tup
     return (mapped, *mapped.buffer())
 
 
-def build_fitness(case: Case, chain: Chain | None = None, *, compiled: bool = True,
+def build_fitness(case: Case, chain: Chain | None = None, *, compiled: bool | str = True,
                   clearance_margin_m: float = 0.0) -> Fitness:
     """The fitness of ``case`` on ``chain`` (default: the chain the case names).
 
-    ``compiled``: evaluate ``batch`` as compiled C (compiled on first use, then cached on disk).
+    ``compiled``: evaluate ``batch`` as compiled C (compiled on first use, then cached on disk);
+    :data:`WHEN_CACHED`: compiled C only if already cached, else the CasADi virtual machine.
     ``clearance_margin_m``: the gap (m, ≥ 0) the pairs that move relative to each other must
     keep; closer counts as a collision in f_ca (see the module docstring). 0 is the paper's test.
     """
     if not (math.isfinite(clearance_margin_m) and clearance_margin_m >= 0):
         raise ValueError(f"clearance_margin_m must be a finite number >= 0, not {clearance_margin_m}")
+    if compiled not in (True, False, WHEN_CACHED):
+        raise ValueError(f"compiled must be True, False or {WHEN_CACHED!r}, not {compiled!r}")
     chain = chain or load_chain(case.chain)
     pairs = case.pairs_on(chain)
     index = {name: i for i, name in enumerate(chain.module_names)}
@@ -304,17 +353,27 @@ def build_fitness(case: Case, chain: Chain | None = None, *, compiled: bool = Tr
 
 
 @functools.lru_cache(maxsize=64)
-def _pair_terms_function(model: SymbolicModel) -> ca.Function:
+def _pair_terms_function(model: SymbolicModel) -> PointCall:
     terms = [model.pair_fitness(ca.sqrt(model.sq_position[k]) / model.position_scale[k],
                                 ca.sqrt(model.sq_attitude[k]) / model.attitude_scale[k])
              for k in range(len(model.pair_modules))]
-    return ca.Function("pair_terms", [model.q, model.target], [ca.vertcat(*terms)])
+    return PointCall(ca.Function("pair_terms", [model.q, model.target],
+                                 [ca.densify(ca.vertcat(*terms))]))
 
 
 def pair_terms(fitness: Fitness, q_rad: np.ndarray) -> np.ndarray:
     """Each task pair's term of f_pose (Eq. 7 or 9) at ``q_rad``, in ``fitness.pairs`` order."""
-    return np.array(_pair_terms_function(fitness.model)(np.asarray(q_rad, float),
-                                                        fitness.target)).ravel()
+    q = np.asarray(q_rad, float).reshape(-1)
+    if q.size != fitness.n_joints:
+        raise ValueError(f"q_rad must have {fitness.n_joints} entries, not {q.size}")
+    return _pair_terms_function(fitness.model)(q, fitness.target)[0]
+
+
+def _norm(x: np.ndarray) -> float:
+    """``np.linalg.norm(x)`` (2-norm, Frobenius for a matrix) as it computes it, ``√(x·x)`` of
+    the flattened array, without its per-call overhead: the same value."""
+    x = x.ravel(order="K")
+    return math.sqrt(float(x.dot(x)))
 
 
 def pair_errors(fitness: Fitness, q_rad: np.ndarray) -> list[dict]:
@@ -330,9 +389,9 @@ def pair_errors(fitness: Fitness, q_rad: np.ndarray) -> list[dict]:
     out = []
     for pair, term in zip(fitness.pairs, terms):
         T_rel = np.linalg.solve(T[index[pair.inner]], T[index[pair.outer]])
-        dp = float(np.linalg.norm(T_rel[:3, 3] - pair.T_desired[:3, 3]))
+        dp = _norm(T_rel[:3, 3] - pair.T_desired[:3, 3])
         # ‖R̂ − R‖_F = 2·√2·sin(angle/2): accurate for tiny angles, unlike acos of the trace
-        chord = float(np.linalg.norm(T_rel[:3, :3] - pair.T_desired[:3, :3])) / (2.0 * math.sqrt(2.0))
+        chord = _norm(T_rel[:3, :3] - pair.T_desired[:3, :3]) / (2.0 * math.sqrt(2.0))
         angle = math.degrees(2.0 * math.asin(min(1.0, chord)))
         out.append({"from": pair.inner, "to": pair.outer, "position_error_m": dp,
                     "attitude_error_deg": angle, "fitness": float(term)})
