@@ -49,9 +49,11 @@ def _ik(args: argparse.Namespace) -> int:
 
     chain = load_chain(args.chain) if args.chain else None
     case = load_case(args.case, chain)
+    compiled = {None: None, "cached": "cached", "yes": True, "no": False}[args.compiled]
     res = solve_ik(case, chain, method=args.method, seed=args.seed,
                    iterations=_iterations(args), reached_tol=args.reached_tol,
-                   time_budget_s=args.time_budget, clearance_margin_m=args.clearance_margin_m)
+                   time_budget_s=args.time_budget, clearance_margin_m=args.clearance_margin_m,
+                   compiled=compiled)
     if args.json:
         print(json.dumps(res.to_json_dict(), indent=2))
     else:
@@ -328,6 +330,12 @@ def build_parser() -> argparse.ArgumentParser:
     ik.add_argument("--reached-tol", type=_positive_float, default=1e-10,
                     help="fitness up to which the target counts as reached (default 1e-10)")
     ik.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    ik.add_argument("--compiled", choices=("cached", "yes", "no"), default=None,
+                    help="how the fitness and fast's Levenberg-Marquardt residual are evaluated: "
+                         "'yes' compiles them to C (gcc, once per machine and task structure, "
+                         "0.5-8 s; kept in the cache), 'cached' uses compiled C only when the "
+                         "cache has it (fast's default), 'no' the CasADi virtual machine; the "
+                         "answer is the same (default: the method's own)")
     ik.set_defaults(run=_ik)
 
     pl = sub.add_parser("plan", help="plan the motion from a configuration to the one a task asks for",

@@ -1,5 +1,7 @@
 """Command-line conventions every command shares: exit codes, one-line errors, --version."""
 
+import json
+
 import pytest
 
 from smsrs_plan import __version__, cli
@@ -159,3 +161,19 @@ def test_progress_says_nothing_and_starts_no_thread_when_nobody_listens(monkeypa
         assert len(timers) == 1
     finally:
         log.setLevel(level)
+
+
+def test_ik_compiled_yes_fills_the_cache_the_default_then_uses(tmp_path, monkeypatch, capsys):
+    """`ik --compiled yes` compiles fast's functions into the cache (with the index entries the
+    default's cached mode finds them by); every mode gives the same answer."""
+    from smsrs_plan import cli
+    from smsrs_plan.model import compiled
+    monkeypatch.setenv(compiled.CACHE_ENV, str(tmp_path / "cache"))
+    answers = {}
+    for mode in ("no", "yes", "cached"):
+        assert cli.main(["ik", "case1", "--json", "--compiled", mode]) == 0
+        answers[mode] = json.loads(capsys.readouterr().out)["q_deg"]
+        if mode == "no":
+            assert not (tmp_path / "cache").exists() or not list((tmp_path / "cache").iterdir())
+    assert list((tmp_path / "cache").glob("*-index-*.txt")) and list((tmp_path / "cache").glob("*.so"))
+    assert answers["no"] == answers["yes"] == answers["cached"]
