@@ -20,8 +20,8 @@ from .chain import Chain, load_chain
 from .files import Fields, InputError, expect_kind, read_document, resolve_file
 
 __all__ = ["Target", "Case", "Pair", "load_case", "case_from_document", "make_case", "task_pairs",
-           "base_pose_from_document", "base_pose_from_plan", "load_state", "state_from_document", "joint_angles",
-           "chain_file", "project_rotation", "ERROR_KINDS"]
+           "base_pose_from_document", "base_pose_from_plan", "load_state", "state_from_document",
+           "joint_angles", "chain_file", "project_rotation", "ERROR_KINDS"]
 
 ERROR_KINDS = ("pose", "position", "attitude")
 ORTHO_TOL = 1e-2  # ‖RᵀR − I‖_F up to which a printed rotation is projected onto SO(3)
