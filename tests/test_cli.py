@@ -163,17 +163,19 @@ def test_progress_says_nothing_and_starts_no_thread_when_nobody_listens(monkeypa
         log.setLevel(level)
 
 
-def test_ik_compiled_yes_fills_the_cache_the_default_then_uses(tmp_path, monkeypatch, capsys):
+def test_ik_compiled_yes_fills_the_cache_the_default_then_uses(tmp_path, monkeypatch, run_cli):
     """`ik --compiled yes` compiles fast's functions into the cache (with the index entries the
-    default's cached mode finds them by); every mode gives the same answer."""
-    from smsrs_plan import cli
+    default's cached mode finds them by); every mode gives the same answer. New processes: the
+    compiled functions of this one are cached in memory."""
     from smsrs_plan.model import compiled
-    monkeypatch.setenv(compiled.CACHE_ENV, str(tmp_path / "cache"))
+    cache = tmp_path / "cache"
+    monkeypatch.setenv(compiled.CACHE_ENV, str(cache))
     answers = {}
     for mode in ("no", "yes", "cached"):
-        assert cli.main(["ik", "case1", "--json", "--compiled", mode]) == 0
-        answers[mode] = json.loads(capsys.readouterr().out)["q_deg"]
+        done = run_cli("ik", "case1", "--json", "--compiled", mode)
+        assert done.returncode == 0, done.stderr
+        answers[mode] = json.loads(done.stdout)["q_deg"]
         if mode == "no":
-            assert not (tmp_path / "cache").exists() or not list((tmp_path / "cache").iterdir())
-    assert list((tmp_path / "cache").glob("*-index-*.txt")) and list((tmp_path / "cache").glob("*.so"))
+            assert not cache.exists() or not list(cache.iterdir())
+    assert list(cache.glob("*-index-*.txt")) and list(cache.glob("*.so"))
     assert answers["no"] == answers["yes"] == answers["cached"]
