@@ -35,7 +35,7 @@ from ruckig import InputParameter, Result, Ruckig, RuckigError, Synchronization,
 
 from ..model.chain import Chain
 from .motion_check import MotionCheck, check_timed
-from .trajectory import TrajectoryResult, plan_trajectory, sampled_jerk
+from .trajectory import TrajectoryResult, plan_trajectory, sample_times, sampled_jerk, sampled_state
 
 __all__ = ["SCALES", "STRAIGHT_SCALES", "waypoint_velocities", "straight_segment_velocities",
            "nonstop_segments", "plan_nonstop_trajectory"]
@@ -107,20 +107,6 @@ def nonstop_segments(waypoints_rad: np.ndarray, velocities_rad_s: np.ndarray, ch
     return out
 
 
-def _state_at(trajs: list[Trajectory], starts: np.ndarray, durations: np.ndarray):
-    """``t_s`` array → (Q, V, A), each (len(t), n), of the segments played one after the other."""
-    def at(t_s: np.ndarray):
-        t_s = np.atleast_1d(np.asarray(t_s, float))
-        n = trajs[0].degrees_of_freedom
-        Q, V, A = (np.empty((t_s.size, n)) for _ in range(3))
-        k_all = np.clip(np.searchsorted(starts, t_s, side="right") - 1, 0, len(trajs) - 1)
-        for i, (ti, k) in enumerate(zip(t_s, k_all)):
-            p, v, a = trajs[k].at_time(min(max(ti - starts[k], 0.0), durations[k]))
-            Q[i], V[i], A[i] = p, v, a
-        return Q, V, A
-    return at
-
-
 def _within_position_limits(trajs: list[Trajectory], chain: Chain, tol_rad: float = 1e-9) -> bool:
     for tr in trajs:
         for k, ext in enumerate(tr.position_extrema):
@@ -179,7 +165,7 @@ def plan_nonstop_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: fl
             continue
         total = entry["duration_s"]
         starts = np.r_[0.0, np.cumsum(durations)[:-1]]
-        at = _state_at(trajs, starts, durations)
+        at = sampled_state(trajs, starts, durations)
         check: MotionCheck = check_timed(chain, lambda t: at(t)[:2], total, dt_s=dt_s,
                                          clearance_margin_m=clearance_margin_m)
         entry["certified"] = check.certified
@@ -193,7 +179,7 @@ def plan_nonstop_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: fl
         return rest
     total, winner, V, trajs, durations, starts, at, check = best
     # the sample grid of plan_trajectory: period dt_s, the last sample at rest at or after the end
-    t = np.round(np.arange(int(np.ceil(total / dt_s - 1e-9)) + 1) * dt_s, 12)
+    t = sample_times(total, dt_s)
     Q, Vs, A = at(np.minimum(t, total))
     J = np.zeros_like(Q)
     J[t < total] = sampled_jerk(trajs, starts, t[t < total])

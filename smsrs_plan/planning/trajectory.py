@@ -20,7 +20,8 @@ from ..model import bounds
 from ..model.chain import Chain
 from ..model.files import InputError
 
-__all__ = ["TrajectoryResult", "segment", "jerks_at", "sampled_jerk", "plan_trajectory"]
+__all__ = ["TrajectoryResult", "segment", "jerks_at", "sample_times", "sampled_state", "sampled_jerk",
+           "plan_trajectory"]
 
 
 class TrajectoryResult(_result.Result):
@@ -113,6 +114,28 @@ def sampled_jerk(trajs: list[Trajectory], starts_s: np.ndarray, t_s: np.ndarray)
     return J
 
 
+def sample_times(duration_s: float, dt_s: float) -> np.ndarray:
+    """The sample grid of a trajectory: ``k·dt_s`` for k = 0 .. ⌈duration / dt⌉ (rounded to
+    1e-12 s), the last sample the first at or after the end of the motion."""
+    return np.round(np.arange(int(np.ceil(duration_s / dt_s - 1e-9)) + 1) * dt_s, 12)
+
+
+def sampled_state(trajs: list[Trajectory], starts_s: np.ndarray, durations_s: np.ndarray):
+    """``t_s`` array → (Q, V, A), each (len(t), n), of segments played one after the other
+    (segment k from ``starts_s[k]`` for ``durations_s[k]``; a time past a segment's end gives
+    its end state)."""
+    def at(t_s: np.ndarray):
+        t_s = np.atleast_1d(np.asarray(t_s, float))
+        n = trajs[0].degrees_of_freedom
+        Q, V, A = (np.empty((t_s.size, n)) for _ in range(3))
+        k_all = np.clip(np.searchsorted(starts_s, t_s, side="right") - 1, 0, len(trajs) - 1)
+        for i, (ti, k) in enumerate(zip(t_s, k_all)):
+            p, v, a = trajs[k].at_time(min(max(ti - starts_s[k], 0.0), durations_s[k]))
+            Q[i], V[i], A[i] = p, v, a
+        return Q, V, A
+    return at
+
+
 def plan_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: float = 0.1,
                     max_samples: int = bounds.MAX_SAMPLES) -> TrajectoryResult:
     """Rest-to-rest ruckig segments through ``waypoints_rad`` (K, n_joints), sampled every ``dt_s``.
@@ -139,19 +162,13 @@ def plan_trajectory(waypoints_rad: np.ndarray, chain: Chain, *, dt_s: float = 0.
         raise InputError("--dt", None, f"the motion lasts {total:.6g} s: sampled every {dt_s:g} s "
                                        f"that is {total / dt_s + 1:.3g} samples, more than the "
                                        f"maximum of {max_samples}; use a larger --dt (dt_s)")
-    n_steps = int(np.ceil(total / dt_s - 1e-9))
-    t = np.round(np.arange(n_steps + 1) * dt_s, 12)
+    t = sample_times(total, dt_s)
     n = W.shape[1]
     Q, V, A, J = (np.zeros((t.size, n)) for _ in range(4))
-    for i, ti in enumerate(t):
-        if not trajs or ti >= total:  # before any motion, or at rest after the end
-            Q[i] = W[-1] if trajs else W[0]
-            continue
-        k = min(int(np.searchsorted(starts, ti, side="right")) - 1, len(trajs) - 1)
-        p, v, a = trajs[k].at_time(min(ti - starts[k], durations[k]))
-        Q[i], V[i], A[i] = p, v, a
+    Q[:] = W[-1] if trajs else W[0]  # before any motion, or at rest after the end
     if trajs:
         moving = t < total
+        Q[moving], V[moving], A[moving] = sampled_state(trajs, starts, durations)(t[moving])
         J[moving] = sampled_jerk(trajs, starts, t[moving])
     Q[0], V[0], A[0] = W[0], 0.0, 0.0
     Q[-1], V[-1], A[-1], J[-1] = W[-1], 0.0, 0.0, 0.0

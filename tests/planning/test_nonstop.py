@@ -13,7 +13,7 @@ from smsrs_plan.planning import detour
 from smsrs_plan.planning.motion_check import check_path, check_timed
 from smsrs_plan.planning.nonstop import plan_nonstop_trajectory, waypoint_velocities
 from smsrs_plan.planning.pipeline import PlanningError, plan
-from smsrs_plan.planning.trajectory import plan_trajectory, segment
+from smsrs_plan.planning.trajectory import plan_trajectory, sampled_state, segment
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 CROSSING = (DATA / "crossing_start.toml", DATA / "crossing_goal.toml")
@@ -108,16 +108,19 @@ def test_rest_to_rest_stays_selectable(chain):
         assert np.abs(tr.qd_rad_s[k]).max() < 0.05
 
 
+def _straight_motion(chain, q0, q1):
+    """The rest-to-rest ruckig segment q0 -> q1 and its ``t -> (Q, V)`` for check_timed."""
+    tr = segment(q0, q1, velocity_max_rad_s=chain.velocity_max_rad_s,
+                 acceleration_max_rad_s2=chain.acceleration_max_rad_s2, jerk_max_rad_s3=chain.jerk_max_rad_s3)
+    at = sampled_state([tr], np.zeros(1), np.array([tr.duration]))
+    return tr, lambda t: at(t)[:2]
+
+
 def test_timed_check_certifies_and_bounds_a_motion(chain):
     rng = np.random.default_rng(2)
     q0 = np.radians(rng.uniform(-20, 20, chain.n_joints))
     q1 = q0 + np.radians(rng.uniform(-10, 10, chain.n_joints))
-    tr = segment(q0, q1, velocity_max_rad_s=chain.velocity_max_rad_s,
-                 acceleration_max_rad_s2=chain.acceleration_max_rad_s2, jerk_max_rad_s3=chain.jerk_max_rad_s3)
-
-    def at(t):
-        out = [tr.at_time(float(x)) for x in np.atleast_1d(t)]
-        return np.array([o[0] for o in out]), np.array([o[1] for o in out])
+    tr, at = _straight_motion(chain, q0, q1)
 
     chk = check_timed(chain, at, tr.duration)
     assert chk.certified
@@ -131,12 +134,7 @@ def test_timed_check_finds_the_collision_of_the_straight_motion(chain):
     from smsrs_plan.model.cases import load_state
     q0, q1 = (load_state(p, chain) for p in CROSSING)
     straight = plan_trajectory(np.vstack([q0, q1]), chain)
-    tr = segment(q0, q1, velocity_max_rad_s=chain.velocity_max_rad_s,
-                 acceleration_max_rad_s2=chain.acceleration_max_rad_s2, jerk_max_rad_s3=chain.jerk_max_rad_s3)
-
-    def at(t):
-        out = [tr.at_time(float(x)) for x in np.atleast_1d(t)]
-        return np.array([o[0] for o in out]), np.array([o[1] for o in out])
+    tr, at = _straight_motion(chain, q0, q1)
 
     chk = check_timed(chain, at, straight.duration_s)
     assert chk.collision and not chk.certified and {"a4", "b4"} == set(chk.worst_pair)
