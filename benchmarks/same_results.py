@@ -54,11 +54,85 @@ def _strip(value):
     return value
 
 
-def _run(args: list[str]) -> tuple[int, str]:
+def _run(args: list[str], refused_ok: bool = False) -> tuple[int, str]:
+    """Exit code and stdout of one command; with ``refused_ok`` exits 2 and 3 (bad input, no
+    plan) are results too, and stdout is then the JSON of the refusal's message."""
     proc = subprocess.run(CLI + args, capture_output=True, text=True, cwd=ROOT)
+    if refused_ok and proc.returncode in (2, 3):
+        lines = [
+            ln
+            for ln in proc.stderr.splitlines()
+            if ln.startswith("smsrs-plan: ") and not ln.startswith("smsrs-plan: warning")
+        ]
+        return proc.returncode, json.dumps({"refused": lines[-1] if lines else proc.stderr})
     if proc.returncode not in (0, 1):
         raise SystemExit(f"{' '.join(args)} failed ({proc.returncode}): {proc.stderr.strip()}")
     return proc.returncode, proc.stdout
+
+
+MARGINS_M = ("0.005", "0.02", "0.05")
+MODES = ("free", "keep", "target")
+_ROW = (
+    "alpha_deg = 90.0\na_m = 0.0\nd_m = {d}\ntheta_offset_deg = 90.0\nq_min_deg = -90.0\n"
+    "q_max_deg = 90.0\nvelocity_max_deg_s = 10.0\nacceleration_max_deg_s2 = 5.0\n"
+    "jerk_max_deg_s3 = 10.0\n"
+)
+
+
+def small_chain(folder: Path, modules: int) -> Path:
+    """A chain of two (base, a1: three joints; side b only the virtual joint's fixed row) or
+    three modules (and b1 behind three more joints), as the tests' small chains are."""
+    mod = '[[modules]]\nname = "{n}"\nside = "{s}"\nlink = {k}\nradius_m = 0.3464101615137755\n\n'
+    text = f'name = "small{modules}"\n\n' + mod.format(n="base", s="base", k=0)
+    text += mod.format(n="a1", s="a", k=3)
+    if modules == 3:
+        text += mod.format(n="b1", s="b", k=4)
+    for d in (0.0, 0.0, 0.8):
+        text += "[[side_a]]\n" + _ROW.format(d=d) + "\n"
+    text += "[[side_b]]\nfixed = true\nalpha_deg = 180.0\na_m = 0.0\nd_m = 0.0\ntheta_deg = 0.0\n\n"
+    if modules == 3:
+        for d in (0.0, 0.0, 0.8):
+            text += "[[side_b]]\n" + _ROW.format(d=d) + "\n"
+    path = folder / f"small{modules}.toml"
+    path.write_text(text)
+    return path
+
+
+def _plan_row(out: dict, label: str, args: list[str], folder: Path) -> None:
+    code, text = _run(
+        ["plan", *args, "--json", "--no-animation", "--out", str(folder / label.replace(" ", "_"))],
+        refused_ok=True,
+    )
+    out["plan"][label] = {"exit": code, **_strip(json.loads(text))}
+    print(f"plan {label}: exit {code}", file=sys.stderr)
+
+
+def record_matrix(out: dict, folder: Path) -> None:
+    """Every attitude mode at every margin on the paper's cases, and the small chains."""
+    for case in ("case1", "case2", "case3"):
+        for margin in MARGINS_M:
+            for mode in MODES:
+                _plan_row(
+                    out,
+                    f"{case} {mode} margin {margin}",
+                    ["--from", "current", "--to", case, "--base-attitude", mode]
+                    + ["--clearance-margin-m", margin],
+                    folder,
+                )
+    goals = {2: [math.degrees(0.3), 0.0, 0.0], 3: [30.0, -20.0, 10.0, 0.0, 25.0, 0.0]}
+    for modules, goal in goals.items():
+        chain = small_chain(folder, modules)
+        start = folder / f"start{modules}.toml"
+        start.write_text(f'chain = "{chain}"\nq_deg = {[0.0] * len(goal)}\n')
+        end = folder / f"goal{modules}.toml"
+        end.write_text(f'chain = "{chain}"\nq_deg = {goal}\n')
+        for mode in ("free", "keep"):
+            _plan_row(
+                out,
+                f"small{modules} {mode}",
+                ["--from", str(start), "--to", str(end), "--base-attitude", mode],
+                folder,
+            )
 
 
 def colliding_pairs(n_pairs: int, seed: int = 0, min_gap_m: float = 0.05):
@@ -169,6 +243,8 @@ def record(
             )
             out["plan"]["case3 keep"] = {"exit": code, **_strip(json.loads(text))}
             print(f"plan current -> case3 keep: exit {code}", file=sys.stderr)
+        if only in ("", "matrix"):
+            record_matrix(out, Path(tmp))
         cases = "case1" if quick else "case1,case2,case3"
         bench = Path(tmp) / "bench"
         if only not in ("", "bench"):
@@ -254,6 +330,11 @@ def compare(a_path: Path, b_path: Path) -> int:
         else:
             diff = math.nan
         differ.append((key, va, vb, diff))
+    exits = [(k, va, vb) for k, va, vb, _ in differ if k.endswith(".exit")]
+    if exits:  # an option that planned and now does not (or the reverse) comes first
+        print(f"EXIT CODES CHANGED: {len(exits)}")
+        for key, va, vb in exits:
+            print(f"    {key}: {va} -> {vb}")
     groups: dict[str, list] = {}
     for key, *rest in differ:
         groups.setdefault(key.split(".")[0].split("[")[0], []).append((key, *rest))
@@ -285,7 +366,9 @@ def main() -> int:
     r.add_argument("--quick", action="store_true")
     r.add_argument("--pairs", type=int, default=4, help="random colliding pairs planned")
     r.add_argument("--no-keep", action="store_true", help="skip the --base-attitude keep plan")
-    r.add_argument("--only", choices=("ik", "plan", "bench"), default="", help="one group only")
+    r.add_argument(
+        "--only", choices=("ik", "plan", "matrix", "bench"), default="", help="one group only"
+    )
     c = sub.add_parser("compare")
     c.add_argument("a", type=Path)
     c.add_argument("b", type=Path)
