@@ -49,9 +49,9 @@ from machine import describe_machine  # noqa: E402
 
 from smsrs_plan import load_chain, plan  # noqa: E402
 from smsrs_plan.model.kinematics import pair_clearances_m  # noqa: E402
-from smsrs_plan.planning.detour import joint_space  # noqa: E402
+from smsrs_plan.planning.paths.detour import joint_space  # noqa: E402
 from smsrs_plan.planning.motion_check import batch_clearance, check_path, check_segment  # noqa: E402
-from smsrs_plan.planning.pathopt import find_path  # noqa: E402
+from smsrs_plan.planning.paths.pathopt import find_path  # noqa: E402
 
 
 def colliding_pairs(chain, n_pairs: int, seed: int, min_gap_m: float):
@@ -206,7 +206,7 @@ def straight_s(chain, q0, q1) -> float:
     """The straight rest-to-rest motion's duration (s), collision or not: the slowest joint's own
     time-optimal move from q0 to q1 at its limits. No motion from rest at q0 to rest at q1 is
     shorter, whatever its path: a bound on every trajectory of the pair."""
-    from smsrs_plan.planning.trajectory import plan_trajectory
+    from smsrs_plan.planning.timing.trajectory import plan_trajectory
 
     return plan_trajectory(np.vstack([q0, q1]), chain).duration_s
 
@@ -251,7 +251,7 @@ def main() -> None:
     routes = {"plan": {}, "plan --path detour+shorten": {"path_method": "detour+shorten"}}
     rows = {k: [] for k in (*routes, "ompl-RRTConnect", "ompl-BKPIECE1", "pathopt")}
     plan("current", "current")  # warm-up: compiles the clearance once (cached on disk after)
-    from smsrs_plan.planning.pathopt import shorten_path
+    from smsrs_plan.planning.paths.pathopt import shorten_path
 
     t0 = time.perf_counter()
     shorten_path(chain, np.vstack([pairs[0][0], pairs[0][1]]))  # warm-up: builds the NLP once
@@ -301,7 +301,7 @@ def main() -> None:
                 po = find_path(chain, q0, q1, seed=args.seed)
                 row_po = {"ok": bool(po.success), "time_s": po.time_s}
                 if po.success:
-                    from smsrs_plan.planning.trajectory import plan_trajectory
+                    from smsrs_plan.planning.timing.trajectory import plan_trajectory
 
                     row_po.update(
                         certified=bool(check_path(chain, po.waypoints_rad).success),

@@ -105,10 +105,10 @@ def patch_animation(m):
 
 PATCH = {
     "smsrs_plan.planning.pipeline": patch_pipeline,
-    "smsrs_plan.planning.render": patch_render,
-    "smsrs_plan.planning.outputs": patch_outputs,
-    "smsrs_plan.planning.figures": patch_figures,
-    "smsrs_plan.planning.animation": patch_animation,
+    "smsrs_plan.planning.output.render": patch_render,
+    "smsrs_plan.planning.output.files": patch_outputs,
+    "smsrs_plan.planning.output.figures": patch_figures,
+    "smsrs_plan.planning.output.film": patch_animation,
 }
 
 class Hook(importlib.abc.MetaPathFinder):

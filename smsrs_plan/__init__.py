@@ -29,9 +29,9 @@ _EXPORTS = {
     "PlanningError": "planning.pipeline",
     "CompromiseError": "planning.pipeline",
     "PlanOptions": "planning.options",
-    "write_plan": "planning.outputs",
-    "describe_plan": "planning.report",
-    "base_poses": "planning.free_floating",
+    "write_plan": "planning.output.files",
+    "describe_plan": "planning.output.report",
+    "base_poses": "planning.attitude.physics",
 }
 __all__ = [*_EXPORTS, "__version__"]
 

@@ -128,13 +128,13 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from .planning.render import start_drawers
+    from .planning.output.render import start_drawers
 
     start_drawers(animation=args.animation)  # they import matplotlib while this plans
     from .model.files import check_output_dir
-    from .planning.outputs import check_plan_dir, write_plan
+    from .planning.output.files import check_plan_dir, write_plan
     from .planning.pipeline import CompromiseError, PlanningError, plan
-    from .planning.report import describe_plan
+    from .planning.output.report import describe_plan
 
     out = Path(args.out) if args.out else None
     # a bad --out fails in milliseconds, before the solve (the default one: its parent "out")
@@ -711,7 +711,7 @@ def _start_drawers_early(argv: list[str]) -> None:
     """``plan``: start the drawing processes before this process imports anything else (they
     import matplotlib while it plans; planning/render.py). Idempotent: ``_plan`` asks again."""
     if argv[:1] == ["plan"] and not {"-h", "--help"} & set(argv):
-        from .planning.render import start_drawers
+        from .planning.output.render import start_drawers
 
         start_drawers(animation="--no-animation" not in argv)
 

@@ -156,7 +156,7 @@ def test_a_state_the_rule_accepts_is_one_the_motion_check_leaves(tmp_path):
 
 def test_samples_are_bounded():
     from smsrs_plan.model.chain import load_chain
-    from smsrs_plan.planning.trajectory import plan_trajectory
+    from smsrs_plan.planning.timing.trajectory import plan_trajectory
 
     chain = load_chain()
     W = np.vstack([np.zeros(24), np.full(24, 1.0)])

@@ -81,7 +81,7 @@ def test_a_plan_json_name_never_becomes_a_path(tmp_path):
     """goal.name / start.name with / or .. stay inside out/ (default_plan_dir)."""
     from types import SimpleNamespace
 
-    from smsrs_plan.planning.outputs import default_plan_dir
+    from smsrs_plan.planning.output.files import default_plan_dir
 
     for start, goal in (("../../etc", "x"), ("a/b", "/abs"), ("..", "."), ("ok", "é x\n")):
         res = SimpleNamespace(start=SimpleNamespace(name=start), goal=SimpleNamespace(name=goal))

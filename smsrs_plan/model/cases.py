@@ -400,7 +400,7 @@ def plan_end_name(path: Path, doc: dict) -> str:
     """The name a start read from an earlier plan's plan.json takes: its ``goal.name`` (a name
     of at most ``bounds.NAME_MAX_CHARS["endpoint"]`` characters), else the name of the folder
     the plan.json is in. InputError naming the file and the field otherwise. The name is for
-    people (titles, messages): :func:`~smsrs_plan.planning.outputs.default_plan_dir` makes it
+    people (titles, messages): :func:`~smsrs_plan.planning.output.files.default_plan_dir` makes it
     safe before it becomes part of a folder name."""
     goal = doc.get("goal")
     if not isinstance(goal, dict):

@@ -8,11 +8,11 @@
    accurate solutions of the goal the one nearest the start (:mod:`smsrs_plan.ik.nearest`);
 3. **path** (:func:`find_motion_path`): the straight joint-space segment when the motion check
    certifies it (:mod:`~smsrs_plan.planning.motion_check`), else certified waypoints (an OMPL
-   detour, :mod:`~smsrs_plan.planning.detour`, or the path optimisation,
-   :mod:`~smsrs_plan.planning.pathopt`);
+   detour, :mod:`~smsrs_plan.planning.paths.detour`, or the path optimisation,
+   :mod:`~smsrs_plan.planning.paths.pathopt`);
 4. **timing** (:func:`time_motion`): a jerk-limited ruckig trajectory, passing the waypoints
-   without stopping when that timed motion is certified (:mod:`~smsrs_plan.planning.nonstop`),
-   else from rest to rest (:mod:`~smsrs_plan.planning.trajectory`);
+   without stopping when that timed motion is certified (:mod:`~smsrs_plan.planning.timing.nonstop`),
+   else from rest to rest (:mod:`~smsrs_plan.planning.timing.trajectory`);
 5. **free-floating** (:func:`free_floating_motion`): where the base goes in the inertial frame;
    with ``base_attitude`` keep or target, the path and timing that put it at the asked attitude;
 6. the :class:`PlanResult`.
@@ -44,21 +44,21 @@ from ..model.fitness import Fitness, build_fitness
 from ..model.kinematics import pair_clearances_m
 from ..model.result import Result
 from ..progress import progress
-from .along_path import plan_along_path
-from .attitude import smooth_attitude_path
-from .detour import find_detour
+from .timing.along_path import plan_along_path
+from .attitude.smooth import smooth_attitude_path
+from .paths.detour import find_detour
 from .endpoints import Endpoint, Endpoints, resolve_endpoints
-from .free_floating import (
+from .attitude.physics import (
     ATTITUDE_TOL_DEG,
     free_floating_report,
     rotation_angle_deg,
     target_attitude,
 )
 from .motion_check import MotionCheck, check_segment, reported_pairs, sampled_collision
-from .nonstop import plan_nonstop_trajectory
+from .timing.nonstop import plan_nonstop_trajectory
 from .options import DEFAULT_CLEARANCE_MARGIN_M, PlanOptions, plan_options
-from .pathopt import find_path, shorten_path
-from .trajectory import TrajectoryResult, plan_trajectory
+from .paths.pathopt import find_path, shorten_path
+from .timing.trajectory import TrajectoryResult, plan_trajectory
 
 __all__ = [
     "PlanningError",
@@ -117,7 +117,7 @@ class PlanResult(Result):
     - ``joint_motion_rad`` = q_goal − q_start; ``chain``; ``timing_s`` (ik, path, trajectory,
       attitude, total)
     - ``free_floating``: the base's motion in Σ_I along the trajectory
-      (:func:`~smsrs_plan.planning.free_floating.free_floating_report`), with
+      (:func:`~smsrs_plan.planning.attitude.physics.free_floating_report`), with
       ``R_start``/``p_start_m`` (the start's base pose: a state's ``base_T_inertial_m``, where an
       earlier plan left the base, else the identity), ``R_goal`` and ``goal_matches``
       (keep/target), ``attitude_path`` (keep/target: the AttitudePathResult) and
@@ -347,10 +347,10 @@ def free_floating_motion(
     options: PlanOptions,
 ) -> FreeFloatingMotion:
     """The base's motion along the timed motion; with ``base_attitude`` keep or target, the
-    smooth base-attitude path (:func:`~smsrs_plan.planning.attitude.smooth_attitude_path`, near
+    smooth base-attitude path (:func:`~smsrs_plan.planning.attitude.smooth.smooth_attitude_path`, near
     the free path: the straight segment or the detour) timed along itself
-    (:func:`~smsrs_plan.planning.along_path.plan_along_path`), whose executed end attitude must be
-    within :data:`~smsrs_plan.planning.free_floating.ATTITUDE_TOL_DEG` of the goal
+    (:func:`~smsrs_plan.planning.timing.along_path.plan_along_path`), whose executed end attitude must be
+    within :data:`~smsrs_plan.planning.attitude.physics.ATTITUDE_TOL_DEG` of the goal
     (PlanningError otherwise, its one line ending with the hint ``--base-attitude free``)."""
     t0 = time.perf_counter()
     chain, mode = ends.chain, options.base_attitude

@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 from smsrs_plan import InputError, load_chain
 from smsrs_plan.model.dynamics import dynamics, generalized_jacobian
 from smsrs_plan.model.kinematics import module_poses
-from smsrs_plan.planning.free_floating import base_poses, rotation_angle_deg
+from smsrs_plan.planning.attitude.physics import base_poses, rotation_angle_deg
 
 
 def test_default_modules_are_uniform_20_kg_cubes(chain):

@@ -146,7 +146,7 @@ def test_a_mutated_state_loads_within_limits_or_is_an_input_error(doc):
 def test_a_mutated_chain_loads_and_plans_a_segment_or_is_an_input_error(doc):
     from smsrs_plan.model.chain import load_chain
     from smsrs_plan.model.kinematics import lipschitz_matrix, pair_clearances_m
-    from smsrs_plan.planning.trajectory import plan_trajectory
+    from smsrs_plan.planning.timing.trajectory import plan_trajectory
 
     path = _write(doc)
     try:

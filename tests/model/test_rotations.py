@@ -55,7 +55,7 @@ def test_planning_imports_no_scipy_spatial():
     import sys
 
     code = (
-        "import sys; import smsrs_plan.planning.pipeline, smsrs_plan.planning.outputs; "
+        "import sys; import smsrs_plan.planning.pipeline, smsrs_plan.planning.output.files; "
         "print('scipy.spatial' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

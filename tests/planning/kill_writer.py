@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from smsrs_plan.model import files as F
-from smsrs_plan.planning.outputs import PLAN_FILES, write_plan_files
+from smsrs_plan.planning.output.files import PLAN_FILES, write_plan_files
 
 HOOKED = ("rename", "replace", "fsync", "chmod", "mkdir", "rmdir", "unlink", "scandir")
 

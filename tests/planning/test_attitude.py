@@ -16,14 +16,14 @@ import pytest
 
 from smsrs_plan import load_chain
 from smsrs_plan.model.kinematics import kinematics, pair_clearances_m
-from smsrs_plan.planning.attitude import (
+from smsrs_plan.planning.attitude.smooth import (
     SplinePath,
     certify_spline,
     fitted_spline,
     smooth_attitude_path,
     straight_spline,
 )
-from smsrs_plan.planning.free_floating import base_poses, rotation_angle_deg
+from smsrs_plan.planning.attitude.physics import base_poses, rotation_angle_deg
 from smsrs_plan.planning.motion_check import check_segment
 from smsrs_plan.planning.pipeline import plan
 
@@ -186,7 +186,7 @@ def test_target_on_modules_in_a_line_is_refused_in_one_line(chain9, load_quiet):
     through them fits as well as another, so target is ill-posed (the fit used to jump 90 deg
     for 1e-9 deg of one joint)."""
     from smsrs_plan.model.files import InputError
-    from smsrs_plan.planning.free_floating import target_attitude
+    from smsrs_plan.planning.attitude.physics import target_attitude
 
     case = load_quiet("contact")
     q = np.random.default_rng(2).uniform(chain9.q_min_rad, chain9.q_max_rad) * 0.5
@@ -203,7 +203,7 @@ def test_target_of_three_positions_is_continuous(chain9):
 
     from smsrs_plan.model.cases import make_case
     from smsrs_plan.model.kinematics import module_poses
-    from smsrs_plan.planning.free_floating import target_attitude
+    from smsrs_plan.planning.attitude.physics import target_attitude
 
     q = np.random.default_rng(4).uniform(chain9.q_min_rad, chain9.q_max_rad) * 0.5
     T = module_poses(chain9, q)

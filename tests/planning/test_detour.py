@@ -8,7 +8,7 @@ import pytest
 from smsrs_plan.model.cases import load_state
 from smsrs_plan.model.chain import load_chain
 from smsrs_plan.model.kinematics import kinematics, pair_clearances_m
-from smsrs_plan.planning.detour import find_detour
+from smsrs_plan.planning.paths.detour import find_detour
 from smsrs_plan.planning.motion_check import (
     batch_clearance,
     certify_segment,
@@ -98,7 +98,7 @@ def _length(W):
 
 
 def test_shortened_detour_is_certified_and_not_longer(chain, crossing):
-    from smsrs_plan.planning.pathopt import shorten_path
+    from smsrs_plan.planning.paths.pathopt import shorten_path
 
     res = find_detour(chain, *crossing, seed=0)
     short = shorten_path(chain, res.waypoints_rad)
@@ -111,7 +111,7 @@ def test_shortened_detour_is_certified_and_not_longer(chain, crossing):
 
 
 def test_straightening_keeps_the_path_certified_and_ends_fixed(chain, crossing):
-    from smsrs_plan.planning.detour import straighten_joints
+    from smsrs_plan.planning.paths.detour import straighten_joints
 
     raw = find_detour(chain, *crossing, seed=1, simplify=False).waypoints_rad
     W = straighten_joints(batch_clearance(chain), raw)
@@ -141,7 +141,7 @@ def test_straightening_puts_a_monotone_joint_that_lags_back_on_the_line(chain):
     other three quarters: nothing travels in excess, yet a jerk-limited motion would wait for
     them. Straightening puts both on the start → goal line at the waypoint's progress (here
     one half); the path stays certified and the ends stay put."""
-    from smsrs_plan.planning.detour import straighten_joints
+    from smsrs_plan.planning.paths.detour import straighten_joints
 
     q0 = np.zeros(chain.n_joints)  # the straight chain: every pair far apart for small moves
     q1 = q0.copy()

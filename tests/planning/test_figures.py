@@ -10,9 +10,9 @@ import pytest
 from matplotlib.colors import to_rgb
 
 from smsrs_plan import plan
-from smsrs_plan.planning import figures
-from smsrs_plan.planning.figures import CONFIGURATION_SIZE_PX, TRAJECTORY_SIZE_PX, png_bytes
-from smsrs_plan.planning.render import configuration_scene, trajectory_scene
+from smsrs_plan.planning.output import figures
+from smsrs_plan.planning.output.figures import CONFIGURATION_SIZE_PX, TRAJECTORY_SIZE_PX, png_bytes
+from smsrs_plan.planning.output.render import configuration_scene, trajectory_scene
 
 
 def configuration_figure(res):
@@ -54,7 +54,7 @@ def test_figures_import_no_pyplot_and_change_no_backend():
     # the raw rcParams entry: reading rcParams["backend"] would resolve (and import) a backend
     code = (
         "import sys, matplotlib; raw = lambda: dict.__getitem__(matplotlib.rcParams, 'backend'); "
-        "b = raw(); import smsrs_plan.planning.figures, smsrs_plan.bench.figures; "
+        "b = raw(); import smsrs_plan.planning.output.figures, smsrs_plan.bench.figures; "
         "print('matplotlib.pyplot' in sys.modules, raw() == b)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -137,7 +137,7 @@ def test_a_prepared_layout_draws_the_same_picture(side_a_only, which):
     or drawn once): the same PNG as a new figure's."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    from smsrs_plan.planning import render
+    from smsrs_plan.planning.output import render
 
     scene = (configuration_scene if which == "configuration" else trajectory_scene)(side_a_only)
     draw = getattr(figures, f"{which}_figure")

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from smsrs_plan.planning.joint_path import HarmonicPath
+from smsrs_plan.planning.timing.joint_path import HarmonicPath
 
 
 def test_harmonic_path_ends_derivatives_and_bounds():

@@ -102,7 +102,7 @@ def test_timed_check_reports_the_moving_pairs_as_the_path_check_does(chain):
     """A timed motion whose moving pairs all stay farther apart than neighbours (107.18 mm): the
     closest pair reported is a moving pair, in the timed check as in the path check."""
     from smsrs_plan.planning.motion_check import check_timed
-    from smsrs_plan.planning.trajectory import plan_trajectory, sampled_state, segment
+    from smsrs_plan.planning.timing.trajectory import plan_trajectory, sampled_state, segment
 
     q0 = np.zeros(chain.n_joints)
     q1 = q0.copy()

@@ -11,9 +11,9 @@ from smsrs_plan import cli
 from smsrs_plan.model.kinematics import pair_clearances_m
 from smsrs_plan.planning import options
 from smsrs_plan.planning.motion_check import check_path, check_timed, reported_pairs
-from smsrs_plan.planning.nonstop import plan_nonstop_trajectory, waypoint_velocities
+from smsrs_plan.planning.timing.nonstop import plan_nonstop_trajectory, waypoint_velocities
 from smsrs_plan.planning.pipeline import PlanningError, plan
-from smsrs_plan.planning.trajectory import plan_trajectory, sampled_state, segment
+from smsrs_plan.planning.timing.trajectory import plan_trajectory, sampled_state, segment
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 CROSSING = (DATA / "crossing_start.toml", DATA / "crossing_goal.toml")
@@ -205,7 +205,7 @@ def test_enclosed_goal_exits_3_and_writes_nothing(tmp_path, monkeypatch, capsys)
 
 
 def test_velocities_ruckig_refuses_mean_no_candidate(chain):
-    from smsrs_plan.planning.nonstop import nonstop_segments
+    from smsrs_plan.planning.timing.nonstop import nonstop_segments
 
     W = np.zeros((3, chain.n_joints))
     W[1, 0], W[2, 0] = 0.2, 0.4

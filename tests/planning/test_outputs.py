@@ -17,7 +17,7 @@ import pytest
 
 from smsrs_plan import cli, plan
 from smsrs_plan.model.files import OutputError
-from smsrs_plan.planning.outputs import (
+from smsrs_plan.planning.output.files import (
     PLAN_FILES,
     check_plan_dir,
     plan_document,

@@ -6,7 +6,7 @@ import numpy as np
 
 from smsrs_plan import load_state
 from smsrs_plan.planning.motion_check import check_segment
-from smsrs_plan.planning.pathopt import find_path
+from smsrs_plan.planning.paths.pathopt import find_path
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 

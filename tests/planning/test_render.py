@@ -11,7 +11,7 @@ import warnings
 
 import pytest
 
-from smsrs_plan.planning import render
+from smsrs_plan.planning.output import render
 from smsrs_plan.planning.pipeline import plan
 
 
@@ -86,7 +86,7 @@ def test_scenes_are_plain_data_and_drawing_needs_no_solver(short_plan, tmp_path)
     }
     path.write_bytes(pickle.dumps(scenes))
     code = (
-        "import pickle, sys; from smsrs_plan.planning import render; "
+        "import pickle, sys; from smsrs_plan.planning.output import render; "
         f"scenes = pickle.load(open({str(path)!r}, 'rb')); "
         "names = [render._draw(k, s)[0] for k, s in scenes.items()]; "
         "print(names, 'casadi' in sys.modules, 'smsrs_plan.model.kinematics' in sys.modules)"

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from uneven import uneven_limits  # tests/planning is on sys.path
 
-from smsrs_plan.planning.trajectory import plan_trajectory
+from smsrs_plan.planning.timing.trajectory import plan_trajectory
 
 
 @pytest.fixture

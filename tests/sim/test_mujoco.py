@@ -17,7 +17,7 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 from smsrs_plan import cli, load_chain, load_state, plan
-from smsrs_plan.planning.outputs import plan_document, trajectory_csv
+from smsrs_plan.planning.output.files import plan_document, trajectory_csv
 from smsrs_plan.sim import ATTITUDE_TOL_DEG
 from smsrs_plan.sim.mujoco import simulate_plan
 

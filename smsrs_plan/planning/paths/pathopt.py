@@ -1,7 +1,7 @@
 """Collision-free waypoints when the straight segment collides: a CasADi path optimisation.
 
 Knots ``Q_1 .. Q_K`` between ``Q_0 = q_start`` and ``Q_{K+1} = q_goal`` (joint angles, rad) solve,
-with IPOPT (``casadi.nlpsol``), on the knot NLP of :mod:`~smsrs_plan.planning.knots`,
+with IPOPT (``casadi.nlpsol``), on the knot NLP of :mod:`~smsrs_plan.planning.paths.knots`,
 
     min Σ_k ‖Q_{k+1} − Q_k‖²                     (the shortest path, knots evenly spread)
     s.t. joint limits at every knot,
@@ -24,11 +24,11 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..ik.nlp import solve_nlp
-from ..model.chain import Chain
-from ..model.result import Result
+from ...ik.nlp import solve_nlp
+from ...model.chain import Chain
+from ...model.result import Result
 from .knots import KnotNLP, knot_nlp
-from .motion_check import check_path, check_segment
+from ..motion_check import check_path, check_segment
 
 __all__ = [
     "PathResult",

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from .free_floating import ATTITUDE_TOL_DEG, rotation_angle_deg
-from .pipeline import PlanResult
+from ..attitude.physics import ATTITUDE_TOL_DEG, rotation_angle_deg
+from ..pipeline import PlanResult
 
 __all__ = ["describe_plan"]
 

@@ -1,8 +1,8 @@
 """A smooth joint path timed along itself: ``q(t) = path(s(t))``, jerk-limited, without stopping.
 
 The base attitude of the free-floating satellite depends on the geometric joint path only, not
-on the timing along it (:mod:`smsrs_plan.planning.free_floating`). So a path ``q(s)``,
-``s ∈ [0, 1]`` (a :class:`~smsrs_plan.planning.joint_path.JointPath`) that ends at the wanted
+on the timing along it (:mod:`smsrs_plan.planning.attitude.physics`). So a path ``q(s)``,
+``s ∈ [0, 1]`` (a :class:`~smsrs_plan.planning.timing.joint_path.JointPath`) that ends at the wanted
 attitude keeps it whatever the timing, as long as the motion follows the path exactly. Here the
 timing is a profile ``s(t)`` of the path parameter alone, from rest at ``s = 0`` to rest at
 ``s = 1``, and the joints are ``q(t) = path(s(t))``, exactly. By the chain rule (``'`` is d/ds,
@@ -18,7 +18,7 @@ a dot d/dt)::
 derivative ``f`` cannot exceed ``(|f_a| + |f_b|)/2 + M' h/2`` nor ``max(|f_a|, |f_b|) + M'' h²/8``
 (``h`` the grid step; ``M'``, ``M''`` bound ``|f'|``, ``|f''|`` there, found the same way from the
 orders above, down from the path's own ``derivative_bound`` of the highest order used: 4 for a
-:class:`~smsrs_plan.planning.joint_path.HarmonicPath`, a path's ``max_derivative_order`` when it
+:class:`~smsrs_plan.planning.timing.joint_path.HarmonicPath`, a path's ``max_derivative_order`` when it
 declares one, up to 5, else 3, the protocol's). A path whose ``__call__`` and
 ``derivative_bound`` give orders above 3 should say so with ``max_derivative_order``: with the
 protocol's three orders alone, the bound of ``|q'''|`` on every piece is the path's bound over
@@ -70,11 +70,11 @@ motion (ruckig's phase-synchronised one when the joints share their limits).
   of box shares. Simple, and slow where the path curves only locally (the bounds of the curve
   hold everywhere); the fallback of ``"pieces"``.
 
-The result is a :class:`~smsrs_plan.planning.trajectory.TrajectoryResult` on the sample grid of
-:mod:`~smsrs_plan.planning.trajectory` (``t = k·dt``, the last sample the first at or after the
+The result is a :class:`~smsrs_plan.planning.timing.trajectory.TrajectoryResult` on the sample grid of
+:mod:`~smsrs_plan.planning.timing.trajectory` (``t = k·dt``, the last sample the first at or after the
 end, at rest on the goal) with ``mode = "along-path"``; see :func:`plan_along_path`. Between
 two samples the joints follow the path, not the samples' cubic Hermite curve: the base attitude
-integrated along the samples (:func:`~smsrs_plan.planning.free_floating.base_poses` with the
+integrated along the samples (:func:`~smsrs_plan.planning.attitude.physics.base_poses` with the
 rates) differs from the path's by the Hermite curve's error, second order in ``dt``.
 
 Angles in radians, times in seconds; ``s`` has no unit, so ``ṡ`` is in 1/s, ``s̈`` in 1/s², ``s⃛``
@@ -90,13 +90,13 @@ from collections.abc import Callable
 import numpy as np
 from ruckig import Trajectory
 
-from .. import interrupts
-from ..model import bounds
-from ..model.chain import Chain
-from ..model.files import InputError
-from ..model.result import Result as _Result
+from ... import interrupts
+from ...model import bounds
+from ...model.chain import Chain
+from ...model.files import InputError
+from ...model.result import Result as _Result
 from .joint_path import HarmonicPath, JointPath
-from .motion_check import MotionCheck, check_timed
+from ..motion_check import MotionCheck, check_timed
 from .trajectory import SegmentError, TrajectoryResult, plan_trajectory, sample_times, segment
 
 __all__ = [
@@ -247,7 +247,7 @@ def _ratio_min(num: np.ndarray, den: np.ndarray) -> np.ndarray:
 
 
 def _s_segment(s0, w0, a0, s1, w1, a1, box) -> Trajectory | None:
-    """One ruckig calculation of the path parameter (:func:`~smsrs_plan.planning.trajectory.
+    """One ruckig calculation of the path parameter (:func:`~smsrs_plan.planning.timing.trajectory.
     segment`, one degree of freedom): from (s0, w0, a0) to (s1, w1, a1) inside ``box`` =
     (V, A, Jₛ): ``0 ≤ ṡ ≤ V``, ``|s̈| ≤ A``, ``|s⃛| ≤ Jₛ``; None when ruckig finds none (or only
     one that starts by braking back into the limits)."""
@@ -634,12 +634,12 @@ def plan_along_path(
     check: bool = True,
     max_samples: int = bounds.MAX_SAMPLES,
 ) -> TrajectoryResult:
-    """Time ``path`` (a :class:`~smsrs_plan.planning.joint_path.JointPath`) along itself, from
+    """Time ``path`` (a :class:`~smsrs_plan.planning.timing.joint_path.JointPath`) along itself, from
     rest at ``path.q_start_rad`` to rest at ``path.q_goal_rad``, within the chain's per-joint
     velocity, acceleration and jerk limits at every instant (module docstring), sampled every
     ``dt_s``.
 
-    Returns a :class:`~smsrs_plan.planning.trajectory.TrajectoryResult`: ``t_s``, ``q_rad``,
+    Returns a :class:`~smsrs_plan.planning.timing.trajectory.TrajectoryResult`: ``t_s``, ``q_rad``,
     ``qd_rad_s``, ``qdd_rad_s2``, ``qddd_rad_s3`` by the chain rule at ``s(t)`` (exact, not
     differentiated; the first sample is the start and the last the goal, at rest, exactly),
     ``duration_s``, and, the path being one segment from start to goal,
@@ -651,7 +651,7 @@ def plan_along_path(
     - ``mode``: ``"along-path"``; ``method``: the method that made the profile (``"global"``
       when ``"pieces"`` found none, which ``method_note`` then says)
     - ``rest_to_rest_duration_s``: the phase-synchronised rest-to-rest ruckig motion between the
-      same end points (:func:`~smsrs_plan.planning.trajectory.plan_trajectory`), i.e. along the
+      same end points (:func:`~smsrs_plan.planning.timing.trajectory.plan_trajectory`), i.e. along the
       straight segment, the free motion when that segment is collision-free: the reference the
       timed path is measured against (a smooth path has no interior waypoints to rest at)
     - ``s`` (N,), ``sd_1_s``, ``sdd_1_s2``, ``sddd_1_s3``: the path parameter's profile at the
@@ -665,7 +665,7 @@ def plan_along_path(
     - ``timed_check``: :func:`~smsrs_plan.planning.motion_check.check_timed` of the executed
       motion with ``clearance_margin_m`` (None when ``check=False``)
     - ``scale``, ``straight_segment``, ``candidates``: 0, None, [] (the non-stop choice of
-      :mod:`~smsrs_plan.planning.nonstop` has no meaning here); ``success`` (always: a timing
+      :mod:`~smsrs_plan.planning.timing.nonstop` has no meaning here); ``success`` (always: a timing
       that cannot be made raises) and ``message``; ``timing_s``: wall times (s), ``total``, of
       the ``timing`` (bounds, profile, samples) and of the ``timed_check``
 

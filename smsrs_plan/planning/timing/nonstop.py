@@ -2,7 +2,7 @@
 
 Through waypoints ``W_0 .. W_K`` (joint angles, rad) the satellite starts and ends at rest and
 passes each interior waypoint with a velocity chosen per joint from the rest-to-rest motion of
-:mod:`smsrs_plan.planning.trajectory`: with ``v̄_k = (W_{k+1} − W_k) / T_k`` the mean velocity of
+:mod:`smsrs_plan.planning.timing.trajectory`: with ``v̄_k = (W_{k+1} − W_k) / T_k`` the mean velocity of
 rest-to-rest segment k (T_k its time-optimal duration), joint j passes waypoint k at
 ``scale · sign · min(|v̄_{k−1,j}|, |v̄_{k,j}|)`` when it moves the same way on both sides and at
 rest when it turns back (clipped to the joint's velocity limit). Each segment is then one ruckig
@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 from ruckig import Trajectory
 
-from ..model.chain import Chain
-from .motion_check import MotionCheck, check_timed
+from ...model.chain import Chain
+from ..motion_check import MotionCheck, check_timed
 from .trajectory import (
     SegmentError,
     TrajectoryResult,
@@ -177,7 +177,7 @@ def plan_nonstop_trajectory(
 ) -> TrajectoryResult:
     """The shortest certified non-stop trajectory through ``waypoints_rad`` (see module docstring).
 
-    Returns a :class:`~smsrs_plan.planning.trajectory.TrajectoryResult` with, besides its usual
+    Returns a :class:`~smsrs_plan.planning.timing.trajectory.TrajectoryResult` with, besides its usual
     fields, ``mode`` (``nonstop``, or ``rest-to-rest`` when no candidate was certified or there
     are no interior waypoints), ``waypoint_velocities_rad_s`` (K+1, n), ``scale`` and
     ``straight_segment`` (the winner's; None: no segment kept straight),

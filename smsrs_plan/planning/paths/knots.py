@@ -9,8 +9,8 @@ fall below ``(c_a + c_b − L·W_k/points) / 2`` (``L``: the Lipschitz matrix, m
 ``2·bound ≥ 2·clearance_m`` (metres of summed end clearances) then make every optimised path
 collision-free with ``clearance_m`` by construction; the motion check certifies it again.
 
-The path optimisation (:mod:`~smsrs_plan.planning.pathopt`, ``points = 1``: the bound between
-consecutive knots) and the base-attitude path (:func:`~smsrs_plan.planning.free_floating.
+The path optimisation (:mod:`~smsrs_plan.planning.paths.pathopt`, ``points = 1``: the bound between
+consecutive knots) and the base-attitude path (:func:`~smsrs_plan.planning.attitude.physics.
 attitude_path`, 16 pieces per segment) are both built on :func:`knot_nlp`. Each adds its own
 objective and rows and makes the ``casadi.nlpsol`` solver.
 """
@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..model.chain import Chain
-from ..model.kinematics import kinematics
-from .motion_check import clearance_bound
+from ...model.chain import Chain
+from ...model.kinematics import kinematics
+from ..motion_check import clearance_bound
 
 __all__ = ["KnotNLP", "knot_nlp"]
 

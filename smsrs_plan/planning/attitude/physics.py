@@ -19,10 +19,10 @@ base's pose depends only on the geometric joint path.
 - :func:`target_attitude`: the inertial base attitude a case implies at a goal configuration.
 - :func:`attitude_path`: the former route of ``--base-attitude keep|target`` (kept as the
   reference of benchmarks/free_floating.py; ``plan`` now uses
-  :func:`smsrs_plan.planning.attitude.smooth_attitude_path`): the joint path (knots between
+  :func:`smsrs_plan.planning.attitude.smooth.smooth_attitude_path`): the joint path (knots between
   start and goal, straight segments between them) that ends with the base at a given inertial
   attitude: CasADi/IPOPT, under the joint limits and the certified collision constraints of
-  :mod:`smsrs_plan.planning.pathopt`.
+  :mod:`smsrs_plan.planning.paths.pathopt`.
 
 Rotations are 3x3 matrices mapping Σ_b components to Σ_I; quaternions are (w, x, y, z).
 Radians, metres, seconds, kg; degrees only in the report fields that say so.
@@ -37,23 +37,23 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..ik.nlp import solve_nlp
-from ..model.bounds import check_q
-from ..model.chain import Chain, as_chain
-from ..model.dynamics import dynamics, mass_properties, momentum_maps
-from ..model.files import InputError
-from ..model.kinematics import module_poses
-from ..model.result import Result
-from ..model.rotations import (
+from ...ik.nlp import solve_nlp
+from ...model.bounds import check_q
+from ...model.chain import Chain, as_chain
+from ...model.dynamics import dynamics, mass_properties, momentum_maps
+from ...model.files import InputError
+from ...model.kinematics import module_poses
+from ...model.result import Result
+from ...model.rotations import (
     matrix_to_quaternion,
     matrix_to_rotvec,
     quaternion_to_matrix,
     rotation_angle_deg,  # part of this module's API as well
     rotvec_to_matrix,
 )
-from .knots import knot_nlp
-from .motion_check import check_path
-from .pathopt import initial_guesses
+from ..paths.knots import knot_nlp
+from ..motion_check import check_path
+from ..paths.pathopt import initial_guesses
 
 __all__ = [
     "BasePoses",
@@ -403,7 +403,7 @@ def attitude_path(
     IPOPT minimises ``Σ_k ‖Q_{k+1} − Q_k‖²`` (a short path) subject to: the base attitude at the
     end, integrated along the segments (RK4, ``steps`` per segment, quaternions), equal to
     ``R_goal``; joint limits at the knots; the certified collision constraints of
-    :func:`~smsrs_plan.planning.pathopt.find_path` on each segment cut into ``clearance_points``
+    :func:`~smsrs_plan.planning.paths.pathopt.find_path` on each segment cut into ``clearance_points``
     straight pieces (every piece keeps ``margin_m`` by the Lipschitz bound of the motion check). The end configuration is
     ``q_goal_rad`` itself, so it still solves the task. The goal is approached by continuation:
     from the attitude the straight line gives, in steps of at most ``continuation_deg``, each

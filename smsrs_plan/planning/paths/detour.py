@@ -31,10 +31,10 @@ import time
 
 import numpy as np
 
-from ..model.chain import Chain
-from ..model.result import Result
-from .motion_check import BatchClearance, batch_clearance, certify_segment, check_path
-from .options import DETOUR_TIME_S
+from ...model.chain import Chain
+from ...model.result import Result
+from ..motion_check import BatchClearance, batch_clearance, certify_segment, check_path
+from ..options import DETOUR_TIME_S
 
 __all__ = [
     "DetourResult",
@@ -81,7 +81,7 @@ def straighten_joints(
     time only when, at every waypoint, each joint is as far along its own travel as the others
     are: a joint that moves monotonically but ahead of or behind the rest at a waypoint
     makes that segment wait for it. Straightened, the joints the detour does not need sit on
-    the straight motion's line and :mod:`~smsrs_plan.planning.nonstop` can time them on it.
+    the straight motion's line and :mod:`~smsrs_plan.planning.timing.nonstop` can time them on it.
     """
     W = np.array(waypoints_rad, float)
     if len(W) < 3:

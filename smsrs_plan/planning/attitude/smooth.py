@@ -7,11 +7,11 @@ depends on the geometric joint path alone. :func:`smooth_attitude_path` finds a 
 the start to the goal configuration (both fixed) along which the base turns by a given rotation
 (the identity for keep), near the free path (the straight segment, or the certified OMPL
 detour), certified collision-free and inside the joint limits over the whole path; the path is
-then timed along itself (:mod:`smsrs_plan.planning.along_path`), so the motion does not stop and
+then timed along itself (:mod:`smsrs_plan.planning.timing.along_path`), so the motion does not stop and
 the attitude is the path's.
 
 - :class:`SplinePath`: the path family, a clamped quintic B-spline following
-  :class:`~smsrs_plan.planning.joint_path.JointPath` (derivatives to order 5, bounds from the
+  :class:`~smsrs_plan.planning.timing.joint_path.JointPath` (derivatives to order 5, bounds from the
   control points of the derivative splines); :func:`straight_spline`, :func:`fitted_spline`.
 - The end attitude by fourth-order Magnus steps and its exact Jacobian with respect to the
   control points (:func:`_end_rotation`, from ``dynamics.omega_directional_function``).
@@ -36,14 +36,14 @@ import casadi as ca
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from ..model.chain import Chain
-from ..model.compiled import WhenCached, compile_function
-from ..model.dynamics import dynamics
-from ..model.kinematics import PointCall, kinematics
-from ..model.result import Result
-from ..model.rotations import matrix_to_rotvec, rotvec_to_matrix, skew_matrices
-from .free_floating import base_poses, rotation_angle_deg
-from .motion_check import check_timed
+from ...model.chain import Chain
+from ...model.compiled import WhenCached, compile_function
+from ...model.dynamics import dynamics
+from ...model.kinematics import PointCall, kinematics
+from ...model.result import Result
+from ...model.rotations import matrix_to_rotvec, rotvec_to_matrix, skew_matrices
+from .physics import base_poses, rotation_angle_deg
+from ..motion_check import check_timed
 
 __all__ = [
     "SplinePath",
@@ -114,7 +114,7 @@ def _derivative_matrix(knots: np.ndarray, degree: int) -> np.ndarray:
 class SplinePath:
     """A clamped B-spline ``q(s) = Σ_i P_i B_i(s)``, ``s ∈ [0, 1]``, of degree ``degree``
     (default 5: C^4) on uniform knots; ``control_points_rad`` (M + 1, n_joints), the first and
-    last being the path's ends. Follows :class:`~smsrs_plan.planning.joint_path.JointPath`.
+    last being the path's ends. Follows :class:`~smsrs_plan.planning.timing.joint_path.JointPath`.
 
     Bounds come from the convex hull property: the curve lies in the box of its control points,
     and its derivative of order o is a B-spline whose control points are differences of those,
@@ -719,7 +719,7 @@ class AttitudePathResult(Result):
 
     - ``success``; ``path``: the :class:`SplinePath` (None without success); ``message``
     - ``attitude_error_deg``: the end attitude's distance from the goal, integrated again
-      along the path (:func:`~smsrs_plan.planning.free_floating.base_poses` on 2048 steps)
+      along the path (:func:`~smsrs_plan.planning.attitude.physics.base_poses` on 2048 steps)
     - ``check``: the motion check of the path (``s`` as its time); ``within_limits``
       (the path stays in the box of its control points, all inside the joint limits)
     - ``duration_factor``: the time surrogate (≈ time at top speed along the path / that of
@@ -729,7 +729,7 @@ class AttitudePathResult(Result):
 
 def _independent_end(chain, path) -> np.ndarray:
     """The end attitude (relative to the start) along ``path`` by the project's own integrator
-    (:func:`~smsrs_plan.planning.free_floating.base_poses`: midpoint exponential steps on the
+    (:func:`~smsrs_plan.planning.attitude.physics.base_poses`: midpoint exponential steps on the
     cubic Hermite curves through 513 samples and their derivatives, 4 steps each)."""
     s = np.linspace(0.0, 1.0, 513)
     return base_poses(chain, path(s), qd_rad_s=path(s, 1), t_s=s, substeps=4).R[-1]
@@ -780,7 +780,7 @@ def _attempt(
     """One homotopy of :func:`smooth_attitude_path` (its first asked turn ``turn_deg``).
 
     Settings: ``tol_deg`` (the end attitude the solver's fine integration must meet; the
-    independent one, :func:`~smsrs_plan.planning.free_floating.base_poses` on 2048 steps, within
+    independent one, :func:`~smsrs_plan.planning.attitude.physics.base_poses` on 2048 steps, within
     ``independent_tol_deg``); ``n_control`` control points of a straight base path (a detour's
     fit has ``4·segments + 6``); ``n_steps`` Magnus steps (refined up to 4x when the fine
     integration disagrees); ``n_clear`` clearance samples, which must keep margin +
@@ -963,7 +963,7 @@ def smooth_attitude_path(
     segment when None or two rows, else the certified detour's waypoints), certified
     collision-free with ``clearance_margin_m`` (m) with s as its time, inside the joint limits
     everywhere (its control points are), its end attitude within 0.001° (and within 0.01°
-    integrated again by :func:`~smsrs_plan.planning.free_floating.base_poses`). The method is
+    integrated again by :func:`~smsrs_plan.planning.attitude.physics.base_poses`). The method is
     in docs/design.md (§6, ``--base-attitude``) and :class:`_Solver`.
 
     ``turns_deg``: the first turn the homotopy asks of each attempt; with several, each runs

@@ -7,7 +7,7 @@ segment between the waypoints (which is what :mod:`smsrs_plan.planning.motion_ch
 Through several waypoints the satellite comes to rest at each one: the open-source ruckig
 computes state-to-state motions only, and resting there keeps the path exactly piecewise
 straight. :func:`segment` is the one place a ruckig trajectory is made (the non-stop
-trajectories of :mod:`~smsrs_plan.planning.nonstop` use it too).
+trajectories of :mod:`~smsrs_plan.planning.timing.nonstop` use it too).
 
 Angles in radians, times in seconds; per-joint limits in rad/s, rad/s², rad/s³.
 """
@@ -20,11 +20,11 @@ from typing import TypedDict
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Synchronization, Trajectory
 
-from .. import interrupts
-from ..model import bounds
-from ..model import result as _result  # not "Result": ruckig has one
-from ..model.chain import Chain
-from ..model.files import InputError
+from ... import interrupts
+from ...model import bounds
+from ...model import result as _result  # not "Result": ruckig has one
+from ...model.chain import Chain
+from ...model.files import InputError
 
 __all__ = [
     "TrajectoryResult",
@@ -54,7 +54,7 @@ class TrajectoryResult(_result.Result):
     - ``independent_min_durations_s`` (per segment, per joint): the time-optimal duration of each
       joint alone, as ruckig reports it (the segment lasts as long as the slowest joint needs)
     - ``mode``: ``rest-to-rest`` (the chain stops at every waypoint: the path is exactly the
-      piecewise straight one) or ``nonstop`` (:mod:`~smsrs_plan.planning.nonstop`);
+      piecewise straight one) or ``nonstop`` (:mod:`~smsrs_plan.planning.timing.nonstop`);
       ``waypoint_velocities_rad_s`` (K, n_joints); ``rest_to_rest_duration_s`` (the
       rest-to-rest trajectory through the same waypoints); ``scale``, ``straight_segment``,
       ``candidates`` (the non-stop choice; 0, None, [] from rest to rest); ``timed_check``
@@ -96,7 +96,7 @@ def segment(
     to each joint's travel, the slowest joint's own, which puts them on one.
     ``a0_rad_s2``, ``a1_rad_s2``: other accelerations at the ends; ``velocity_min_rad_s``: a
     lower velocity limit other than ``−velocity_max_rad_s`` (the path parameter of
-    :mod:`~smsrs_plan.planning.along_path` never goes back: 0).
+    :mod:`~smsrs_plan.planning.timing.along_path` never goes back: 0).
 
     Raises :class:`SegmentError` when ruckig finds no trajectory (e.g. a velocity a rounding
     error put past its limit).

@@ -1,7 +1,7 @@
 """The pictures of a plan, rendered to bytes: configuration.png, trajectory.png and the film.
 
 :func:`render_files` is the one place that turns a :class:`~smsrs_plan.planning.pipeline.PlanResult`
-into the picture files of its folder; :func:`~smsrs_plan.planning.outputs.write_plan` adds
+into the picture files of its folder; :func:`~smsrs_plan.planning.output.files.write_plan` adds
 trajectory.csv and plan.json and puts the whole folder in place.
 
 Two steps. The *scenes* (:func:`configuration_scene`, :func:`trajectory_scene`,
@@ -35,14 +35,14 @@ import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..model.result import Result
-from ..progress import progress
+from ...model.result import Result
+from ...progress import progress
 
 if TYPE_CHECKING:  # numpy too: this module is imported before the drawers start (no numpy yet)
     import numpy as np
 
-    from ..model.chain import Chain
-    from .pipeline import PlanResult
+    from ...model.chain import Chain
+    from ..pipeline import PlanResult
 
 __all__ = [
     "render_files",
@@ -132,7 +132,7 @@ def configuration_scene(res: PlanResult) -> Result:
     (name → 4x4 in Σ_I), ``position_only``, the titles."""
     import numpy as np
 
-    from ..model.kinematics import module_poses
+    from ...model.kinematics import module_poses
 
     chain, ff = res.chain, res.free_floating
     T_start = _pose(ff.R_start, ff.p_start_m) @ module_poses(chain, res.q_start_rad)
@@ -173,7 +173,7 @@ def trajectory_scene(res: PlanResult) -> Result:
     base's attitude change in Σ_I and (keep/target) its angle to the goal attitude (deg)."""
     import numpy as np
 
-    from .free_floating import rotation_angle_deg
+    from ..attitude.physics import rotation_angle_deg
 
     tr, chain, ff = res.trajectory, res.chain, res.free_floating
     segs = len(tr.segment_durations_s)
@@ -227,8 +227,8 @@ def closest_moving_pairs(chain: Chain, Q_rad: np.ndarray) -> tuple[np.ndarray, n
     motion; a chain without moving pairs falls back to all pairs."""
     import numpy as np
 
-    from ..model.kinematics import pair_clearances_m
-    from .motion_check import reported_pairs
+    from ...model.kinematics import pair_clearances_m
+    from ..motion_check import reported_pairs
 
     C = np.atleast_2d(pair_clearances_m(chain, Q_rad))
     pairs = reported_pairs(chain)
@@ -242,7 +242,7 @@ def inertial_poses(res: PlanResult, idx: np.ndarray) -> tuple[np.ndarray, np.nda
     metres: the module frames of Σ_b carried by the base's pose."""
     import numpy as np
 
-    from ..model.kinematics import module_poses
+    from ...model.kinematics import module_poses
 
     base = res.free_floating.poses
     T_base = np.tile(np.eye(4), (len(idx), 1, 1))
@@ -259,7 +259,7 @@ def film_scene(res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRAMES)
     :data:`HOLD_S`; the modules, the title and the speed."""
     import numpy as np
 
-    from ..model.kinematics import module_pairs
+    from ...model.kinematics import module_pairs
 
     chain, tr = res.chain, res.trajectory
     idx, stride = frame_samples(tr.t_s, fps=fps, max_frames=max_frames)
@@ -291,7 +291,7 @@ def _draw(kind: str, scene: Result, layout: Any = None) -> tuple[str, bytes]:
     """``(file name, content)`` of one picture drawn from its scene (in whichever process);
     ``layout``: a prepared figure to fill (:func:`_prepare`)."""
     if kind == "film":
-        from .animation import film
+        from .film import film
 
         return film(scene)
     from .figures import configuration_figure, png_bytes, trajectory_figure
@@ -348,7 +348,7 @@ def _read_message(fd: int) -> Any:
 
 _CODE = (
     "import sys; sys.path[:] = {path!r}; "
-    "from smsrs_plan.planning.render import serve; serve({prepare!r}, {second!r})"
+    "from smsrs_plan.planning.output.render import serve; serve({prepare!r}, {second!r})"
 )
 
 
@@ -359,7 +359,7 @@ def serve(prepare: tuple[str, ...] = (), second: tuple | None = None) -> None:  
     reply = os.dup(1)  # the answers' pipe: nothing else may write to it
     os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
     try:
-        from . import animation, figures  # noqa: F401 - matplotlib, mplot3d, Pillow
+        from . import figures, film  # noqa: F401 - matplotlib, mplot3d, Pillow
 
         if second is not None:
             job_fd, answer_fd, prepare_second = second
@@ -393,7 +393,7 @@ def _serve_jobs(job_fd: int, answer_fd: int, prepare: tuple[str, ...]) -> None:
                 if ready.get(kind) is None and not select.select([job_fd], [], [], 0)[0]:
                     ready[kind] = _prepare(kind)
             if not warm and not select.select([job_fd], [], [], 0)[0]:
-                from .animation import warm_up
+                from .film import warm_up
 
                 warm_up()  # fonts, text metrics: what a first drawing would load
                 warm = True
@@ -659,6 +659,6 @@ def animation_file(
 ) -> tuple[str, bytes]:
     """``(file name, content)`` of the plan's film: ``animation.mp4`` with ffmpeg, else ``.gif``
     (drawn in this process)."""
-    from .animation import film
+    from .film import film
 
     return film(film_scene(res, fps=fps, max_frames=max_frames), prefer_mp4=prefer_mp4)
