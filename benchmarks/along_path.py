@@ -50,10 +50,10 @@ from machine import describe_machine
 
 from smsrs_plan import load_chain
 from smsrs_plan.model.kinematics import pair_clearances_m
-from smsrs_plan.planning.timing.along_path import joint_state, plan_along_path
 from smsrs_plan.planning.attitude.physics import base_poses, rotation_angle_deg
-from smsrs_plan.planning.timing.joint_path import HarmonicPath
 from smsrs_plan.planning.motion_check import check_timed
+from smsrs_plan.planning.timing.along_path import joint_state, plan_along_path
+from smsrs_plan.planning.timing.joint_path import HarmonicPath
 
 FAMILIES = ("straight", "harm3", "harm10", "loops", "bump", "spline")
 

@@ -49,8 +49,8 @@ from machine import describe_machine  # noqa: E402
 
 from smsrs_plan import load_chain, plan  # noqa: E402
 from smsrs_plan.model.kinematics import pair_clearances_m  # noqa: E402
-from smsrs_plan.planning.paths.detour import joint_space  # noqa: E402
 from smsrs_plan.planning.motion_check import batch_clearance, check_path, check_segment  # noqa: E402
+from smsrs_plan.planning.paths.detour import joint_space  # noqa: E402
 from smsrs_plan.planning.paths.pathopt import find_path  # noqa: E402
 
 

@@ -46,7 +46,6 @@ from machine import describe_machine  # noqa: E402
 
 from smsrs_plan import load_chain  # noqa: E402
 from smsrs_plan.model.kinematics import pair_clearances_m  # noqa: E402
-from smsrs_plan.planning.attitude.smooth import certify_spline, compile_attitude_model  # noqa: E402
 from smsrs_plan.planning.attitude.physics import (  # noqa: E402
     attitude_path,
     base_poses,
@@ -54,6 +53,7 @@ from smsrs_plan.planning.attitude.physics import (  # noqa: E402
     rotation_angle_deg,
     target_attitude,
 )
+from smsrs_plan.planning.attitude.smooth import certify_spline, compile_attitude_model  # noqa: E402
 from smsrs_plan.planning.motion_check import check_path, check_segment  # noqa: E402
 from smsrs_plan.planning.pipeline import PlanningError, plan  # noqa: E402
 from smsrs_plan.planning.timing.trajectory import plan_trajectory  # noqa: E402

@@ -133,8 +133,8 @@ def _plan(args: argparse.Namespace) -> int:
     start_drawers(animation=args.animation)  # they import matplotlib while this plans
     from .model.files import check_output_dir
     from .planning.output.files import check_plan_dir, write_plan
-    from .planning.pipeline import CompromiseError, PlanningError, plan
     from .planning.output.report import describe_plan
+    from .planning.pipeline import CompromiseError, PlanningError, plan
 
     out = Path(args.out) if args.out else None
     # a bad --out fails in milliseconds, before the solve (the default one: its parent "out")

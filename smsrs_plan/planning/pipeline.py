@@ -44,20 +44,20 @@ from ..model.fitness import Fitness, build_fitness
 from ..model.kinematics import pair_clearances_m
 from ..model.result import Result
 from ..progress import progress
-from .timing.along_path import plan_along_path
-from .attitude.smooth import smooth_attitude_path
-from .paths.detour import find_detour
-from .endpoints import Endpoint, Endpoints, resolve_endpoints
 from .attitude.physics import (
     ATTITUDE_TOL_DEG,
     free_floating_report,
     rotation_angle_deg,
     target_attitude,
 )
+from .attitude.smooth import smooth_attitude_path
+from .endpoints import Endpoint, Endpoints, resolve_endpoints
 from .motion_check import MotionCheck, check_segment, reported_pairs, sampled_collision
-from .timing.nonstop import plan_nonstop_trajectory
 from .options import DEFAULT_CLEARANCE_MARGIN_M, PlanOptions, plan_options
+from .paths.detour import find_detour
 from .paths.pathopt import find_path, shorten_path
+from .timing.along_path import plan_along_path
+from .timing.nonstop import plan_nonstop_trajectory
 from .timing.trajectory import TrajectoryResult, plan_trajectory
 
 __all__ = [

@@ -9,6 +9,8 @@ import pytest
 from uneven import uneven_limits  # tests/planning is on sys.path
 
 from smsrs_plan.model.kinematics import pair_clearances_m
+from smsrs_plan.planning.attitude.physics import base_poses, rotation_angle_deg
+from smsrs_plan.planning.motion_check import reported_pairs
 from smsrs_plan.planning.timing import along_path
 from smsrs_plan.planning.timing.along_path import (
     SProfile,
@@ -17,9 +19,7 @@ from smsrs_plan.planning.timing.along_path import (
     piece_edges,
     plan_along_path,
 )
-from smsrs_plan.planning.attitude.physics import base_poses, rotation_angle_deg
 from smsrs_plan.planning.timing.joint_path import HarmonicPath
-from smsrs_plan.planning.motion_check import reported_pairs
 from smsrs_plan.planning.timing.trajectory import plan_trajectory
 
 DATA = Path(__file__).resolve().parents[1] / "data"

@@ -9,7 +9,6 @@ from PIL import Image
 
 from smsrs_plan.model.kinematics import module_poses, pair_clearances_m
 from smsrs_plan.planning.output.film import SIZE_PX
-from smsrs_plan.planning.pipeline import plan
 from smsrs_plan.planning.output.render import (
     FPS,
     animation_file,
@@ -17,6 +16,7 @@ from smsrs_plan.planning.output.render import (
     frame_samples,
     inertial_poses,
 )
+from smsrs_plan.planning.pipeline import plan
 
 
 def test_frames_play_in_real_time_when_they_fit():

@@ -16,6 +16,7 @@ import pytest
 
 from smsrs_plan import load_chain
 from smsrs_plan.model.kinematics import kinematics, pair_clearances_m
+from smsrs_plan.planning.attitude.physics import base_poses, rotation_angle_deg
 from smsrs_plan.planning.attitude.smooth import (
     SplinePath,
     certify_spline,
@@ -23,7 +24,6 @@ from smsrs_plan.planning.attitude.smooth import (
     smooth_attitude_path,
     straight_spline,
 )
-from smsrs_plan.planning.attitude.physics import base_poses, rotation_angle_deg
 from smsrs_plan.planning.motion_check import check_segment
 from smsrs_plan.planning.pipeline import plan
 

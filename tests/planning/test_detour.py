@@ -8,13 +8,13 @@ import pytest
 from smsrs_plan.model.cases import load_state
 from smsrs_plan.model.chain import load_chain
 from smsrs_plan.model.kinematics import kinematics, pair_clearances_m
-from smsrs_plan.planning.paths.detour import find_detour
 from smsrs_plan.planning.motion_check import (
     batch_clearance,
     certify_segment,
     check_path,
     check_segment,
 )
+from smsrs_plan.planning.paths.detour import find_detour
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 

@@ -14,8 +14,8 @@ import pytest
 
 from smsrs_plan.model.cases import make_case
 from smsrs_plan.model.kinematics import module_poses
-from smsrs_plan.planning.attitude.smooth import certify_spline
 from smsrs_plan.planning.attitude.physics import base_poses, rotation_angle_deg, target_attitude
+from smsrs_plan.planning.attitude.smooth import certify_spline
 from smsrs_plan.planning.pipeline import PlanningError, plan
 
 ROW = (

@@ -11,8 +11,8 @@ from smsrs_plan import cli
 from smsrs_plan.model.kinematics import pair_clearances_m
 from smsrs_plan.planning import options
 from smsrs_plan.planning.motion_check import check_path, check_timed, reported_pairs
-from smsrs_plan.planning.timing.nonstop import plan_nonstop_trajectory, waypoint_velocities
 from smsrs_plan.planning.pipeline import PlanningError, plan
+from smsrs_plan.planning.timing.nonstop import plan_nonstop_trajectory, waypoint_velocities
 from smsrs_plan.planning.timing.trajectory import plan_trajectory, sampled_state, segment
 
 DATA = Path(__file__).resolve().parents[1] / "data"

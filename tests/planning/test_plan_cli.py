@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from smsrs_plan import cli
-from smsrs_plan.planning.paths import pathopt
 from smsrs_plan.planning.output.figures import CONFIGURATION_SIZE_PX, TRAJECTORY_SIZE_PX
+from smsrs_plan.planning.paths import pathopt
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = Path(__file__).resolve().parents[1] / "data"

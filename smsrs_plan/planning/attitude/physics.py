@@ -51,8 +51,8 @@ from ...model.rotations import (
     rotation_angle_deg,  # part of this module's API as well
     rotvec_to_matrix,
 )
-from ..paths.knots import knot_nlp
 from ..motion_check import check_path
+from ..paths.knots import knot_nlp
 from ..paths.pathopt import initial_guesses
 
 __all__ = [

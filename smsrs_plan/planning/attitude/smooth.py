@@ -42,8 +42,8 @@ from ...model.dynamics import dynamics
 from ...model.kinematics import PointCall, kinematics
 from ...model.result import Result
 from ...model.rotations import matrix_to_rotvec, rotvec_to_matrix, skew_matrices
-from .physics import base_poses, rotation_angle_deg
 from ..motion_check import check_timed
+from .physics import base_poses, rotation_angle_deg
 
 __all__ = [
     "SplinePath",

@@ -27,8 +27,8 @@ import numpy as np
 from ...ik.nlp import solve_nlp
 from ...model.chain import Chain
 from ...model.result import Result
-from .knots import KnotNLP, knot_nlp
 from ..motion_check import check_path, check_segment
+from .knots import KnotNLP, knot_nlp
 
 __all__ = [
     "PathResult",

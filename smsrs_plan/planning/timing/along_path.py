@@ -95,8 +95,8 @@ from ...model import bounds
 from ...model.chain import Chain
 from ...model.files import InputError
 from ...model.result import Result as _Result
-from .joint_path import HarmonicPath, JointPath
 from ..motion_check import MotionCheck, check_timed
+from .joint_path import HarmonicPath, JointPath
 from .trajectory import SegmentError, TrajectoryResult, plan_trajectory, sample_times, segment
 
 __all__ = [
