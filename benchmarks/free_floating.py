@@ -42,12 +42,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from detours import colliding_pairs  # noqa: E402
+from former_attitude import attitude_path  # noqa: E402
 from machine import describe_machine  # noqa: E402
 
 from smsrs_plan import load_chain  # noqa: E402
 from smsrs_plan.model.kinematics import pair_clearances_m  # noqa: E402
 from smsrs_plan.planning.attitude.physics import (  # noqa: E402
-    attitude_path,
     base_poses,
     free_floating_report,
     rotation_angle_deg,

@@ -116,7 +116,7 @@ def main() -> None:
     text = "\n".join(out)
     print(text)
     if args.out:
-        from smsrs_plan.model.files import write_atomic
+        from smsrs_plan.writing import write_atomic
 
         write_atomic(args.out, text + "\n")
 

@@ -531,7 +531,7 @@ def main() -> None:
         proc.join(timeout=10)
     print(f"\nmachine after: {describe_machine()}")
     if args.json:
-        from smsrs_plan.model.files import write_atomic
+        from smsrs_plan.writing import write_atomic
 
         write_atomic(args.json, json.dumps(report, indent=1, default=float))
 

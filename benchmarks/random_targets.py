@@ -29,8 +29,8 @@ from machine import describe_machine  # noqa: E402
 
 from smsrs_plan import load_chain, make_case, module_poses, solve_ik  # noqa: E402
 from smsrs_plan.model.chain import Chain  # noqa: E402
-from smsrs_plan.model.files import write_atomic  # noqa: E402
 from smsrs_plan.model.kinematics import module_pairs  # noqa: E402
+from smsrs_plan.writing import write_atomic  # noqa: E402
 
 SUCCESS_TOL = 1e-10
 KINDS = ("pose", "position", "attitude")

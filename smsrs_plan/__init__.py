@@ -11,7 +11,7 @@ Where things are: :mod:`smsrs_plan.model` (files, chain, kinematics, cases, fitn
 :mod:`smsrs_plan.planning` (motion check, paths, trajectories, ``plan``), :mod:`smsrs_plan.bench`.
 """
 
-from importlib import import_module
+from .lazy import lazy_exports
 
 __version__ = "0.1.0"
 
@@ -25,9 +25,9 @@ _EXPORTS = {
     "solve_ik": "ik.solve",
     "IKResult": "ik.solve",
     "plan": "planning.pipeline",
-    "PlanResult": "planning.pipeline",
-    "PlanningError": "planning.pipeline",
-    "CompromiseError": "planning.pipeline",
+    "PlanResult": "planning.result",
+    "PlanningError": "planning.result",
+    "CompromiseError": "planning.result",
     "PlanOptions": "planning.options",
     "write_plan": "planning.output.files",
     "describe_plan": "planning.output.report",
@@ -36,13 +36,4 @@ _EXPORTS = {
 __all__ = [*_EXPORTS, "__version__"]
 
 
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(import_module(f".{_EXPORTS[name]}", __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(__all__)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())

@@ -33,7 +33,8 @@ from typing import NoReturn, TextIO
 
 from . import interrupts, sim
 from .model import bounds
-from .model.files import InputError, OutputError, printable
+from .model.files import InputError, printable
+from .writing import OutputError
 
 __all__ = ["main", "run", "build_parser", "EXIT_CODES"]
 
@@ -95,7 +96,7 @@ def _say_ignored(args: argparse.Namespace) -> None:
 def _bench(args: argparse.Namespace) -> int:
     from .bench.runs import parse_algorithms, progress_to_stderr, run_bench, write_outputs
     from .model.cases import load_case
-    from .model.files import check_output_dir, staged_files
+    from .writing import check_output_dir, staged_files
 
     check_output_dir(args.out)  # a bad --out fails now, not after the runs
     algorithms = parse_algorithms(args.algorithms)
@@ -131,10 +132,10 @@ def _plan(args: argparse.Namespace) -> int:
     from .planning.output.render import start_drawers
 
     start_drawers(animation=args.animation)  # they import matplotlib while this plans
-    from .model.files import check_output_dir
     from .planning.output.files import check_plan_dir, write_plan
     from .planning.output.report import describe_plan
     from .planning.pipeline import CompromiseError, PlanningError, plan
+    from .writing import check_output_dir
 
     out = Path(args.out) if args.out else None
     # a bad --out fails in milliseconds, before the solve (the default one: its parent "out")
@@ -174,7 +175,7 @@ def _plan(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace) -> int:
     from .export.urdf import urdf_text, write_urdf
     from .model.chain import load_chain
-    from .model.files import name_as_file_part
+    from .writing import name_as_file_part
 
     chain = load_chain(args.chain)
     if args.out == "-":

@@ -10,7 +10,7 @@ is what counts:
 
 - :func:`check` raises ``KeyboardInterrupt`` when an interrupt is pending. It is called where
   results leave the process -- before an output file or folder is put in place
-  (``model.files.write_atomic``, ``write_folder``) and before the command line prints a
+  (``writing.write_atomic``, ``write_folder``) and before the command line prints a
   result -- and where a stage ends (``progress``), so a swallowed interrupt is never followed by
   an output, and a long run stops at its next stage;
 - :func:`pending` tells the command line that an exception raised while an interrupt is pending
@@ -19,7 +19,7 @@ is what counts:
 The Python API does not install the handler: a program using it keeps Python's own SIGINT
 behaviour, and :func:`pending` stays False (so :func:`check` never raises there).
 SIGTERM is left alone: the default action ends the process at once, and the atomic writes
-(``model.files``) leave no partial output.
+(``writing``) leave no partial output.
 """
 
 from __future__ import annotations

@@ -18,7 +18,8 @@ from pathlib import Path
 import pytest
 
 from smsrs_plan import interrupts
-from smsrs_plan.model.files import bundled_dir, name_as_file_part
+from smsrs_plan.model.files import bundled_dir
+from smsrs_plan.writing import name_as_file_part
 
 DATA = Path(__file__).parent / "data"
 CLI = [sys.executable, "-m", "smsrs_plan.cli"]

@@ -32,9 +32,9 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from ..model.cases import load_case
 from ..model.chain import Chain, load_chain
-from ..model.files import name_as_file_part, write_atomic
 from ..model.kinematics import module_poses
 from ..search.registry import GLOBAL_METHODS, label
+from ..writing import name_as_file_part, write_atomic
 from .runs import load_histories, read_runs
 
 __all__ = [

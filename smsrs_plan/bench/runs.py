@@ -38,8 +38,9 @@ import numpy as np
 from ..ik.solve import solve_ik
 from ..model.cases import load_case
 from ..model.chain import load_chain
-from ..model.files import InputError, name_as_file_part, write_atomic
+from ..model.files import InputError
 from ..search.registry import GROUPS, IK_METHODS, evaluations_per_iteration, global_method, label
+from ..writing import name_as_file_part, write_atomic
 from .tables import tables_markdown
 
 __all__ = [

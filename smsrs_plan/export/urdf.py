@@ -50,7 +50,8 @@ from pathlib import Path
 import numpy as np
 
 from ..model.chain import DEFAULT_MASS_KG, Chain, Module, Row, as_chain, dh_transform
-from ..model.files import InputError, OutputError, write_atomic
+from ..model.files import InputError
+from ..writing import OutputError, write_atomic
 
 __all__ = [
     "DEFAULT_MASS_KG",

@@ -36,7 +36,7 @@ import casadi as ca
 import numpy as np
 
 from .. import interrupts
-from .files import write_atomic
+from ..writing import write_atomic
 
 __all__ = [
     "CACHE_ENV",

@@ -44,6 +44,7 @@ from ..model.files import (
 )
 from ..model.kinematics import kinematics, pair_clearances_m, pair_names
 from ..model.result import Result
+from .result import PlanResult  # the result of a plan, as the start of the next
 
 __all__ = ["Endpoint", "Endpoints", "resolve_endpoints", "check_state"]
 
@@ -96,8 +97,6 @@ def _read(ref: str | os.PathLike, role: str) -> tuple[str, Path, dict]:
 
 def _reference(ref: Any, role: str) -> tuple[str, Path | None, Any]:
     """(kind, path or None, document or object) of what :func:`resolve_endpoints` was given."""
-    from .pipeline import PlanResult  # the result of a plan, as the start of the next
-
     if isinstance(ref, PlanResult):
         if role != "start":
             raise ValueError(

@@ -20,8 +20,9 @@ from smsrs_plan.export.urdf import (
     write_urdf,
 )
 from smsrs_plan.model.dynamics import dynamics
-from smsrs_plan.model.files import InputError, OutputError
+from smsrs_plan.model.files import InputError
 from smsrs_plan.model.kinematics import module_poses
+from smsrs_plan.writing import OutputError
 
 
 def _load(path):

@@ -6,14 +6,8 @@ import os
 import numpy as np
 import pytest
 
-from smsrs_plan.model.files import (
-    Fields,
-    InputError,
-    bundled_names,
-    read_document,
-    resolve_file,
-    write_atomic,
-)
+from smsrs_plan.model.files import Fields, InputError, bundled_names, read_document, resolve_file
+from smsrs_plan.writing import write_atomic
 
 
 def test_toml_and_json_read_alike(tmp_path):

@@ -295,7 +295,7 @@ def test_a_mutated_plan_json_gives_its_end_name_and_base_pose_or_an_input_error(
     """The plan.json readers a start from an earlier plan goes through (model/cases.py): the
     name (bounded, and never a path once it names a folder) and where the plan left the base."""
     from smsrs_plan.model.cases import base_pose_from_plan, plan_end_name
-    from smsrs_plan.model.files import name_as_file_part
+    from smsrs_plan.writing import name_as_file_part
 
     path = WORK / f"p{next(_names)}" / "plan.json"
     path.parent.mkdir()

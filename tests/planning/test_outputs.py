@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 
 from smsrs_plan import cli, plan
-from smsrs_plan.model.files import OutputError
 from smsrs_plan.planning.output.files import (
     PLAN_FILES,
     check_plan_dir,
@@ -24,6 +23,7 @@ from smsrs_plan.planning.output.files import (
     trajectory_csv,
     write_plan_files,
 )
+from smsrs_plan.writing import OutputError
 
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE))
@@ -215,7 +215,7 @@ def test_bench_checks_its_out_before_running(tmp_path, capsys):
 
 def test_a_write_that_fails_after_the_solve_is_exit_4(tmp_path, monkeypatch, capsys):
     """A full disk shows only when the files are written: still exit 4, one line, nothing left."""
-    from smsrs_plan.model import files
+    from smsrs_plan import writing as files
 
     def full(path, data):
         raise OSError(28, "No space left on device", str(path))
@@ -234,7 +234,7 @@ def test_a_write_that_fails_after_the_solve_is_exit_4(tmp_path, monkeypatch, cap
 def test_a_read_only_file_system_is_found_before_the_work(tmp_path, monkeypatch, capsys, command):
     """The tests may run as root, for whom chmod 555 is no obstacle: the probe folder's mkdir
     failing with EROFS stands for the read-only (or full) file system."""
-    from smsrs_plan.model import files
+    from smsrs_plan import writing as files
 
     def read_only(*args, **kwargs):
         raise OSError(30, "Read-only file system")

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ...model.files import check_output_dir, name_as_file_part, write_folder
 from ...model.result import Result
+from ...writing import check_output_dir, name_as_file_part, write_folder
 from ..attitude.physics import free_floating_document
-from ..pipeline import PlanResult
+from ..result import PlanResult
 
 __all__ = [
     "CSV_COLUMNS",

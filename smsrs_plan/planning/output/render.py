@@ -42,7 +42,7 @@ if TYPE_CHECKING:  # numpy too: this module is imported before the drawers start
     import numpy as np
 
     from ...model.chain import Chain
-    from ..pipeline import PlanResult
+    from ..result import PlanResult
 
 __all__ = [
     "render_files",

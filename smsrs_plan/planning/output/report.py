@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from ..attitude.physics import ATTITUDE_TOL_DEG, rotation_angle_deg
-from ..pipeline import PlanResult
+from ..result import PlanResult
 
 __all__ = ["describe_plan"]
 
