@@ -1,5 +1,5 @@
 """Free-floating reconfiguration: how far the base turns with `free`, and what `keep` costs, with
-the smooth base-attitude path (planning/attitude.py, timed by planning/along_path.py) beside
+the smooth base-attitude path (planning/attitude/, timed by planning/along_path.py) beside
 today's former route (free_floating.attitude_path: IPOPT over the knots of a piecewise straight
 path, timed rest to rest), on the same pairs in one run.
 
@@ -47,13 +47,14 @@ from machine import describe_machine  # noqa: E402
 
 from smsrs_plan import load_chain  # noqa: E402
 from smsrs_plan.model.kinematics import pair_clearances_m  # noqa: E402
+from smsrs_plan.planning.attitude.magnus import compile_attitude_model  # noqa: E402
 from smsrs_plan.planning.attitude.physics import (  # noqa: E402
     base_poses,
     free_floating_report,
     rotation_angle_deg,
     target_attitude,
 )
-from smsrs_plan.planning.attitude.smooth import certify_spline, compile_attitude_model  # noqa: E402
+from smsrs_plan.planning.attitude.smooth import certify_spline  # noqa: E402
 from smsrs_plan.planning.motion_check import check_path, check_segment  # noqa: E402
 from smsrs_plan.planning.pipeline import PlanningError, plan  # noqa: E402
 from smsrs_plan.planning.timing.trajectory import plan_trajectory  # noqa: E402

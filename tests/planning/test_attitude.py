@@ -1,4 +1,4 @@
-"""The smooth base-attitude path (planning/attitude.py): the path family, and keep/target paths
+"""The smooth base-attitude path (planning/attitude/): the path family, and keep/target paths
 checked independently of the method (the end attitude integrated again by base_poses, the
 motion certified again, the joint limits over the whole path).
 
@@ -17,13 +17,8 @@ import pytest
 from smsrs_plan import load_chain
 from smsrs_plan.model.kinematics import kinematics, pair_clearances_m
 from smsrs_plan.planning.attitude.physics import base_poses, rotation_angle_deg
-from smsrs_plan.planning.attitude.smooth import (
-    SplinePath,
-    certify_spline,
-    fitted_spline,
-    smooth_attitude_path,
-    straight_spline,
-)
+from smsrs_plan.planning.attitude.smooth import certify_spline, smooth_attitude_path
+from smsrs_plan.planning.attitude.spline import SplinePath, fitted_spline, straight_spline
 from smsrs_plan.planning.motion_check import check_segment
 from smsrs_plan.planning.pipeline import plan
 
