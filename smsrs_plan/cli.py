@@ -159,7 +159,7 @@ def _plan(args: argparse.Namespace) -> int:
             f"{worst['position_error_m'] * 1e3:.1f} mm, {worst['attitude_error_deg']:.1f} "
             "deg); the plan goes there (--strict refuses)"
         )
-    written = write_plan(res, out, animation=args.animation)
+    written = write_plan(res, out, animation=args.animation, viewer=args.viewer)
     out, doc = written.path, written.document
     where = f"files in {printable(out)}/: {', '.join(doc['files'])}"
     if args.json:
@@ -184,6 +184,31 @@ def _export(args: argparse.Namespace) -> int:
     # the chain's name is a name, never a path (files.name_as_file_part: "../x" stays here)
     out = Path(args.out) if args.out else Path(f"{name_as_file_part(chain.name)}.urdf")
     print(write_urdf(chain, out))
+    return EXIT_OK
+
+
+def _view(args: argparse.Namespace) -> int:
+    import webbrowser
+
+    from .planning.output.viewer import VIEWER_FILE, folder_page_data, page_html
+    from .sim.mujoco import read_plan_folder
+    from .writing import write_atomic
+
+    folder = read_plan_folder(args.plan_dir)  # exit 2 for a folder that is not a plan
+    path = Path(folder.path) / VIEWER_FILE
+    try:
+        write_atomic(path, page_html(folder_page_data(folder)))
+    except OSError as err:
+        raise OutputError(path, f"cannot be written ({err.strerror or err})") from None
+    print(path)
+    if args.open:
+        uri = path.resolve().as_uri()
+        try:
+            opened = webbrowser.open(uri)
+        except webbrowser.Error:
+            opened = False
+        if not opened:
+            log.warning(f"warning: no web browser found: open {uri}")
     return EXIT_OK
 
 
@@ -419,8 +444,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="plan the motion from a configuration to the one a task asks for",
         description="Plan a collision-free, jerk-limited joint trajectory from a start "
         "configuration to the configuration a task asks for, and write "
-        "trajectory.csv, plan.json, configuration.png, trajectory.png "
-        "and animation.gif (animation.mp4 when ffmpeg is present).",
+        "trajectory.csv, plan.json, configuration.png, trajectory.png, "
+        "animation.gif (animation.mp4 when ffmpeg is present) and plan.html (the plan in a "
+        "web browser).",
     )
     pl.add_argument(
         "--from",
@@ -450,6 +476,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_false",
         help="skip animation.gif (animation.mp4 with ffmpeg), the film of the motion "
         "(drawn beside the figures, in a process of its own: benchmarks/plan_time.py)",
+    )
+    pl.add_argument(
+        "--no-viewer",
+        dest="viewer",
+        action="store_false",
+        help="skip plan.html, the plan in a browser (smsrs-plan view writes it later)",
     )
     pl.add_argument("--json", action="store_true", help="print plan.json's content on stdout too")
     pl.set_defaults(run=_plan)
@@ -543,6 +575,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     simulate.add_argument("--json", action="store_true", help="print the report as JSON")
     simulate.set_defaults(run=_simulate)
+
+    view = command(
+        "view",
+        help="write plan.html for a plan folder and open it in the web browser",
+        description="Write (or refresh) PLAN_DIR/plan.html from its plan.json and "
+        "trajectory.csv: one self-contained page that works offline, the satellite in 3D "
+        "on a time slider beside the joint angles and rates, the clearance and the base's "
+        "attitude; then open it in the default web browser, when there is one.",
+    )
+    view.add_argument("plan_dir", metavar="PLAN_DIR", help="a folder written by smsrs-plan plan")
+    view.add_argument(
+        "--no-open", dest="open", action="store_false", help="write plan.html, do not open it"
+    )
+    view.set_defaults(run=_view)
     return parser
 
 

@@ -44,6 +44,7 @@ PLAN_FILES = (
     "plan.json",
 )  # plan.json last
 _FILMS = ("animation.gif", "animation.mp4")  # planning/animation.py: a previous plan's film
+_VIEWER = ("plan.html",)  # viewer.VIEWER_FILE: the plan in a browser (--no-viewer skips it)
 _PACKAGES = ("smsrs-plan", "numpy", "scipy", "casadi", "cma", "ruckig", "matplotlib")
 
 
@@ -204,7 +205,7 @@ def check_plan_dir(out_dir: str | os.PathLike) -> Path:
     """OutputError now, before any computation, if ``out_dir`` cannot receive a plan: a file or
     dangling link in the way, no permission, a read-only file system, a name too long, or an
     existing folder holding something else than a plan's files."""
-    return check_output_dir(out_dir, replaceable=PLAN_FILES + _FILMS)
+    return check_output_dir(out_dir, replaceable=PLAN_FILES + _FILMS + _VIEWER)
 
 
 def _free_floating(res: PlanResult) -> dict:
@@ -253,7 +254,7 @@ def write_plan_files(out_dir: str | os.PathLike, files: dict[str, bytes | str]) 
     an existing ``out_dir`` is replaced only when it holds nothing but a plan's files (those of
     PLAN_FILES and of ``files``)."""
     return write_folder(
-        out_dir, files, replaceable=tuple(dict.fromkeys([*PLAN_FILES, *_FILMS, *files]))
+        out_dir, files, replaceable=tuple(dict.fromkeys([*PLAN_FILES, *_FILMS, *_VIEWER, *files]))
     )
 
 
@@ -271,20 +272,29 @@ def default_plan_dir(res: PlanResult) -> Path:
 
 
 def write_plan(
-    res: PlanResult, out_dir: str | os.PathLike | None = None, *, animation: bool = True
+    res: PlanResult,
+    out_dir: str | os.PathLike | None = None,
+    *,
+    animation: bool = True,
+    viewer: bool = True,
 ) -> WrittenPlan:
     """Write the folder of a plan, as ``smsrs-plan plan`` does: trajectory.csv, configuration.png,
-    trajectory.png, the film (``animation``: animation.gif, or animation.mp4 with ffmpeg) and
-    plan.json, all or nothing (:func:`write_plan_files`). ``out_dir`` None:
-    :func:`default_plan_dir`. OutputError when the folder cannot receive them."""
+    trajectory.png, the film (``animation``: animation.gif, or animation.mp4 with ffmpeg), the
+    page (``viewer``: plan.html, :mod:`.viewer`) and plan.json, all or nothing
+    (:func:`write_plan_files`). ``out_dir`` None: :func:`default_plan_dir`. OutputError when the
+    folder cannot receive them."""
     from .render import start_rendering
+    from .viewer import VIEWER_FILE, plan_page
 
     out = default_plan_dir(res) if out_dir is None else Path(out_dir)
     check_plan_dir(out)
     pictures = start_rendering(res, animation=animation)  # drawn while the text files are made
     csv, doc = trajectory_csv(res), plan_document(res)
+    page = plan_page(res) if viewer else None
     files: dict[str, bytes | str] = {"trajectory.csv": csv}
     files.update(pictures.files())
+    if page is not None:
+        files[VIEWER_FILE] = page
     doc["files"] = [*files, "plan.json"]
     files["plan.json"] = json.dumps(doc, indent=2) + "\n"
     write_plan_files(out, files)
