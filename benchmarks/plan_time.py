@@ -18,7 +18,8 @@ from the debug lines the drawers' answers give). The table gives medians (s) of:
 
 - start-up: from the process's launch to the call of `plan()` (the interpreter, the imports);
 - IK, path, trajectory, free-floating (inside `plan()`), other: the rest of `plan()`;
-- each file's drawing time (in parallel when drawers draw them), the pictures as the command
+- each file's drawing time (in parallel when drawers draw them), the making of plan.html where
+  the tree writes it (in the command's process while the drawers draw), the pictures as the command
   waits for them (`render_files`, or from `start_rendering` to the pictures' arrival where
   trajectory.csv and plan.json are made meanwhile), the rest of writing the folder;
 - exit: from `main()`'s return to the end of the process (the console script's way out:
@@ -103,7 +104,11 @@ def patch_animation(m):
     if hasattr(m, "animation_file"):
         m.animation_file = timed("animation_file", m.animation_file)
 
+def patch_viewer(m):  # plan.html, made while the drawers draw (issue 26)
+    m.plan_page = timed("viewer", m.plan_page)
+
 PATCH = {
+    "smsrs_plan.planning.output.viewer": patch_viewer,
     "smsrs_plan.planning.pipeline": patch_pipeline,
     "smsrs_plan.planning.output.render": patch_render,
     "smsrs_plan.planning.output.files": patch_outputs,
@@ -199,6 +204,8 @@ def run(tree: Path, args: list[str], pycache: str, out_json: str | None) -> dict
         }
     )
     out.update({f"draw {k}": v for k, v in _drawn(m).items()})
+    if m.get("viewer"):  # made in the command's process while the drawers draw
+        out["make plan.html (meanwhile)"] = m["viewer"][0][1] - m["viewer"][0][0]
     out.update(
         {
             "pictures (the command waits)": render,

@@ -56,6 +56,7 @@ __all__ = [
     "frame_samples",
     "closest_moving_pairs",
     "inertial_poses",
+    "targets_placed",
     "animation_file",
     "FPS",
     "MAX_FRAMES",
@@ -105,8 +106,9 @@ def _pose(R: np.ndarray, p_m: np.ndarray) -> np.ndarray:
     return T
 
 
-def _targets_placed(res: PlanResult, T_goal: np.ndarray) -> dict[str, np.ndarray]:
-    """Target poses placed in Σ_I: the innermost task module's target on its achieved pose.
+def targets_placed(chain: Chain, case: Any, T_goal: np.ndarray) -> dict[str, np.ndarray]:
+    """Target poses of ``case`` placed in Σ_I, given the modules' goal poses ``T_goal`` in Σ_I
+    (modules, 4, 4): the innermost task module's target on its achieved pose.
 
     Only relative poses count (the satellite floats free), so the targets are drawn as the
     task sees them: relative to the first task module along the chain. An attitude task asks
@@ -114,8 +116,6 @@ def _targets_placed(res: PlanResult, T_goal: np.ndarray) -> dict[str, np.ndarray
     """
     import numpy as np
 
-    case = res.goal.case
-    chain = res.chain
     targets = {t.module: t.T_inertial for t in case.targets}
     anchor = min(targets, key=lambda n: chain.chain_order(chain.module(n)))
     T_anchor = T_goal[chain.module_index(anchor)] @ np.linalg.inv(targets[anchor])
@@ -142,7 +142,7 @@ def configuration_scene(res: PlanResult) -> Result:
         **_modules(chain),
         T_start=T_start,
         T_goal=T_goal,
-        targets=_targets_placed(res, T_goal) if is_case else {},
+        targets=targets_placed(chain, res.goal.case, T_goal) if is_case else {},
         position_only=is_case and res.goal.case.error == "position",
         start_title=f"start: {res.start.name} ({res.start.kind})",
         goal_title=f"goal: {res.goal.name} ({'IK, ' + res.options.ik_select if res.ik else 'state'})",

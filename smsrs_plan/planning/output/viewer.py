@@ -17,6 +17,7 @@ script (``viewer_page/viewer.js``) into one HTML file. This module imports no so
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
@@ -44,15 +45,26 @@ VIEWER_FILE = "plan.html"
 # the default 0.1 s has 101; 1001 keep a 25-module page near 2.5 MB
 MAX_PAGE_SAMPLES = 1001
 _ASSETS = Path(__file__).with_name("viewer_page")
-_POSITION_DIGITS = 6  # metres to the micrometre
-_ROTATION_DIGITS = 7
+_ROTATION_DIGITS = 7  # the targets' frames
 _DATA_ID = "smsrs-plan-data"
+PLOTLY_FILE = "plotly-gl3d.min.js"  # npm plotly.js-gl3d-dist-min 4.1.1 (MIT, LICENSE-plotly.js)
 
 
 def _rounded(a: Any, digits: int) -> list:
     import numpy as np
 
     return np.round(np.asarray(a, float), digits).tolist()
+
+
+def _packed(a: Any) -> dict[str, Any]:
+    """A large array for the page: its ``shape`` and its values as little-endian float32,
+    base64 (``f32``): 0.3 µm at 5 m, a third of the JSON text, and no float formatting."""
+    import base64
+
+    import numpy as np
+
+    a = np.asarray(a, float)
+    return {"shape": list(a.shape), "f32": base64.b64encode(a.astype("<f4").tobytes()).decode()}
 
 
 def page_samples(n: int, max_samples: int = MAX_PAGE_SAMPLES) -> np.ndarray:
@@ -145,7 +157,7 @@ def page_data(
     start, goal, summary lines); the margin and certified bound (m); the optional base angle to
     the goal attitude (deg, N), attitude band (deg) and wheel curves (:func:`_wheels`).
 
-    Poses are rounded to 1 µm and 1e-7, angles to 1e-6 deg; at most :data:`MAX_PAGE_SAMPLES`
+    Poses and joint curves are float32 (:func:`_packed`), the rest rounded; at most :data:`MAX_PAGE_SAMPLES`
     samples (:func:`page_samples`)."""
     import numpy as np
 
@@ -166,16 +178,16 @@ def page_data(
         "joint_names": list(chain.joint_names),
         "t_s": _rounded(np.asarray(t_s)[idx], 9),
         "sample_index": idx.tolist(),  # the row of trajectory.csv (0: the first sample)
-        "positions_m": _rounded(poses[:, :, :3, 3], _POSITION_DIGITS),  # (N, modules, 3), Σ_I
-        "rotations": _rounded(poses[:, :, :3, :3], _ROTATION_DIGITS),  # (N, modules, 3, 3)
-        "base_position_m": _rounded(T_base[:, :3, 3], _POSITION_DIGITS),
-        "base_rotation": _rounded(T_base[:, :3, :3], _ROTATION_DIGITS),
+        "positions_m": _packed(poses[:, :, :3, 3]),  # (N, modules, 3), Σ_I
+        "rotations": _packed(poses[:, :, :3, :3]),  # (N, modules, 3, 3)
+        "base_position_m": _packed(T_base[:, :3, 3]),
+        "base_rotation": _packed(T_base[:, :3, :3]),
         "targets": {
             name: _rounded(T, _ROTATION_DIGITS) for name, T in sorted((targets or {}).items())
         },
         "position_only": bool(position_only),
-        "q_deg": _rounded(deg(Q), 6),
-        "qd_deg_s": _rounded(deg(np.asarray(qd_rad_s, float)[idx]), 6),
+        "q_deg": _packed(deg(Q)),
+        "qd_deg_s": _packed(deg(np.asarray(qd_rad_s, float)[idx])),
         "limits": {
             "q_min_deg": _rounded(deg(chain.q_min_rad), 6),
             "q_max_deg": _rounded(deg(chain.q_max_rad), 6),
@@ -252,12 +264,11 @@ def _folder_targets(folder: Any, T_goal: np.ndarray) -> tuple[dict, bool]:
     """The goal case's targets placed in Σ_I (as configuration.png draws them) for a plan
     folder whose goal is a case that can still be read; else none."""
     import logging
-    import types
     import warnings
 
     from ...model.cases import load_case
     from ...model.files import InputError
-    from .render import _targets_placed
+    from .render import targets_placed
 
     goal = folder.document.get("goal") or {}
     if goal.get("kind") != "case":
@@ -273,8 +284,7 @@ def _folder_targets(folder: Any, T_goal: np.ndarray) -> tuple[dict, bool]:
             f"warning: plan.html without the goal's targets: {err}"
         )
         return {}, False
-    shim = types.SimpleNamespace(goal=types.SimpleNamespace(case=case), chain=folder.chain)
-    return _targets_placed(shim, T_goal), case.error == "position"  # type: ignore[arg-type]
+    return targets_placed(folder.chain, case, T_goal), case.error == "position"
 
 
 def folder_page_data(folder: Any) -> dict[str, Any]:
@@ -335,8 +345,10 @@ def folder_page_data(folder: Any) -> dict[str, Any]:
     )
 
 
-def _asset(name: str) -> str:
-    return (_ASSETS / name).read_text(encoding="utf-8")
+@functools.cache
+def _asset(name: str) -> bytes:
+    """A file of ``viewer_page/`` (read once per process)."""
+    return (_ASSETS / name).read_bytes()
 
 
 def _script_safe(text: str) -> str:
@@ -345,23 +357,25 @@ def _script_safe(text: str) -> str:
     return re.sub(r"</(script)", r"<\\/\1", text, flags=re.IGNORECASE)
 
 
-def page_html(data: dict[str, Any]) -> str:
-    """The whole page: the template with its style, plotly.js, the data and the page's script
-    inlined (no request leaves the file)."""
+def page_html(data: dict[str, Any]) -> bytes:
+    """The whole page (UTF-8): the template with its style, plotly.js, the data and the page's
+    script inlined, so no request leaves the file. plotly.js goes in as it is (it holds no
+    ``</script``: tested), everything else through :func:`_script_safe`."""
     import html
 
     payload = json.dumps(data, separators=(",", ":"), allow_nan=False)
     parts = {
-        "title": html.escape(str(data["texts"]["title"])),
+        "title": html.escape(str(data["texts"]["title"])).encode(),
         "style": _asset("viewer.css"),
-        "plotly": _script_safe(_asset("plotly-gl3d.min.js")),
-        "data_id": _DATA_ID,
-        "data": _script_safe(payload),
-        "viewer": _script_safe(_asset("viewer.js")),
+        "plotly": _asset(PLOTLY_FILE),
+        "data_id": _DATA_ID.encode(),
+        "data": _script_safe(payload).encode(),
+        "viewer": _script_safe(_asset("viewer.js").decode()).encode(),
     }  # one pass over the template: nothing inserted is read for {{...}} again
-    return re.sub(r"\{\{(\w+)\}\}", lambda m: parts[m.group(1)], _asset("page.html"))
+    template = re.split(rb"\{\{(\w+)\}\}", _asset("page.html"))
+    return b"".join(parts[p.decode()] if k % 2 else p for k, p in enumerate(template))
 
 
-def plan_page(res: PlanResult) -> str:
+def plan_page(res: PlanResult) -> bytes:
     """plan.html of a plan just made."""
     return page_html(plan_page_data(res))

@@ -5,7 +5,18 @@
   "use strict";
   const errors = [];
   window.addEventListener("error", (ev) => errors.push(String(ev.message)));
+  function nest(flat, shape) {
+    if (shape.length === 1) return flat;
+    const step = flat.length / shape[0];
+    return Array.from({ length: shape[0] }, (_, i) => nest(flat.slice(i * step, (i + 1) * step), shape.slice(1)));
+  }
+  function unpack(v) { // viewer.py _packed: little-endian float32, base64
+    if (v === null || typeof v !== "object" || v.f32 === undefined) return v;
+    const bytes = Uint8Array.from(atob(v.f32), (c) => c.charCodeAt(0));
+    return nest(Array.from(new Float32Array(bytes.buffer)), v.shape);
+  }
   const D = JSON.parse(document.getElementById("smsrs-plan-data").textContent);
+  for (const key of ["positions_m", "rotations", "base_position_m", "base_rotation", "q_deg", "qd_deg_s"]) D[key] = unpack(D[key]);
   const N = D.t_s.length;
   const M = D.modules.names.length;
   const SIDE = { base: "#737373", a: "#1f77b4", b: "#ff7f0e" }; // as configuration.png
