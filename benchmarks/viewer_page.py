@@ -3,10 +3,11 @@
     .venv/bin/python benchmarks/viewer_page.py [--rounds 5] [--out docs/results/viewer_page.txt]
         [--screenshot docs/results/viewer_current_to_case1.png]
 
-Three plans, each made once in this process (``plan(...)``, default options): current -> case1,
-the first colliding pair of ``benchmarks/detours.colliding_pairs`` (seed 0, a detour) and a
-pair of random states on the 25-module chain of ``benchmarks/scale.py`` (seed 0, every module
-pair at least 50 mm apart). Per plan: the samples, the page's size (bytes), and the median over
+Three plans, each made once in this process: current -> case1 (the default options, the base's
+attitude kept), the first colliding pair of ``benchmarks/detours.colliding_pairs`` (seed 0, a
+detour) and a pair of random states on the 25-module chain of ``benchmarks/scale.py`` (seed 0,
+every module pair at least 50 mm apart), these two with ``base_attitude="free"`` as those
+benchmarks plan them (keep's smooth path has a time limit, which a loaded machine can reach). Per plan: the samples, the page's size (bytes), and the median over
 ``--rounds`` of the time to make it (``viewer.plan_page``: the page's data from the PlanResult,
 then the HTML); the time the plan command waits for it is less, since the drawers draw the
 pictures meanwhile (benchmarks/plan_time.py measures the whole command).
@@ -113,7 +114,9 @@ def _plans():
     chain9 = load_chain("smsrs9")
     q0, q1, _ = colliding_pairs(chain9, 1, 0, MIN_GAP_M)[0]
     out = {"current -> case1": plan("current", "case1")}
-    out["detour pair (detours.colliding_pairs, seed 0)"] = plan(q0, q1, chain=chain9)
+    out["detour pair (detours.colliding_pairs, seed 0)"] = plan(
+        q0, q1, chain=chain9, base_attitude="free"
+    )
     tmp = Path(tempfile.mkdtemp(prefix="smsrs-viewer-"))
     path = tmp / "smsrs25.json"
     path.write_text(json.dumps(symmetric_chain(12, bundled_dir())))
@@ -127,7 +130,7 @@ def _plans():
         if pair_clearances_m(chain25, q).min() >= MIN_GAP_M:
             states.append(q)
     out["25 modules (scale.symmetric_chain, random states, seed 0)"] = plan(
-        states[0], states[1], chain=chain25
+        states[0], states[1], chain=chain25, base_attitude="free"
     )
     return out
 
@@ -159,7 +162,7 @@ def main() -> None:
             times.append(time.perf_counter() - t0)
         row = (
             f"| {name} | {len(res.chain.modules)} | {res.trajectory.duration_s:.2f} | "
-            f"{res.trajectory.t_s.size} | {len(pages[name].encode()) / 1e6:.2f} | "
+            f"{res.trajectory.t_s.size} | {len(pages[name]) / 1e6:.2f} | "
             f"{statistics.median(times):.3f} |"
         )
         lines.append(row)
@@ -167,7 +170,7 @@ def main() -> None:
     if args.screenshot:
         with tempfile.TemporaryDirectory() as tmp:
             page = Path(tmp) / "plan.html"
-            page.write_text(pages["current -> case1"])
+            page.write_bytes(pages["current -> case1"])
             driver = chromium(Path(tmp) / "profile")
             try:
                 meshes = open_page(driver, page)

@@ -33,10 +33,17 @@ def case1_run(tmp_path_factory):
     return code, out
 
 
-def test_writes_the_five_files(case1_run):
+def test_writes_the_six_files(case1_run):
     code, out = case1_run
     assert code == 0
-    names = ["animation.gif", "configuration.png", "plan.json", "trajectory.csv", "trajectory.png"]
+    names = [
+        "animation.gif",
+        "configuration.png",
+        "plan.html",
+        "plan.json",
+        "trajectory.csv",
+        "trajectory.png",
+    ]
     assert sorted(p.name for p in out.iterdir()) == names
     assert sorted(json.loads((out / "plan.json").read_text())["files"]) == names
     assert (out / "animation.gif").read_bytes()[:6] == b"GIF89a"

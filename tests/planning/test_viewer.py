@@ -118,6 +118,18 @@ def test_view_writes_the_same_page_from_the_folder(folder, tmp_path, capsys):
     np.testing.assert_allclose(again["clearance"]["moving_m"], made["clearance"]["moving_m"])
 
 
+@pytest.mark.parametrize("browser_there", [True, False])
+def test_view_opens_the_page_in_the_browser(folder, monkeypatch, capsys, browser_there):
+    import webbrowser
+
+    opened = []
+    monkeypatch.setattr(webbrowser, "open", lambda uri: opened.append(uri) or browser_there)
+    assert cli.main(["view", str(folder)]) == 0
+    assert opened == [(folder / "plan.html").resolve().as_uri()]
+    warned = "no web browser found: open file://" in capsys.readouterr().err
+    assert warned is not browser_there
+
+
 def test_view_refuses_what_is_not_a_plan(tmp_path, run_cli):
     res = run_cli("view", tmp_path, "--no-open")
     assert res.returncode == 2 and res.stdout == ""

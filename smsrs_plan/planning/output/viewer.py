@@ -254,7 +254,8 @@ def plan_page_data(res: PlanResult) -> dict[str, Any]:
         ),
         clearance_margin_m=res.options.clearance_margin_m,
         clearance_lower_bound_m=res.check.clearance_lower_bound_m,
-        to_goal_deg=curves.to_goal_deg,
+        # keep: the goal attitude is the start's, the angle to it the turn itself
+        to_goal_deg=None if res.options.base_attitude == "keep" else curves.to_goal_deg,
         attitude_band_deg=_optional(res.options, "attitude_band_deg"),
         wheels=_wheels(ff),
     )
@@ -314,6 +315,8 @@ def folder_page_data(folder: Any) -> dict[str, Any]:
     targets, position_only = _folder_targets(folder, T_goal @ module_poses(chain, folder.q_rad[-1]))
     ff = doc.get("free_floating") or {}
     goal_R = (ff.get("goal_attitude") or {}).get("rotation")
+    if ff.get("base_attitude") == "keep":  # as plan_page_data
+        goal_R = None
     to_goal = None
     if goal_R is not None:
         from ..attitude.physics import rotation_angle_deg
