@@ -5,7 +5,9 @@
 - :mod:`.report`: :func:`~.report.describe_plan`, the text report;
 - :mod:`.render`: the pictures' scenes (plain data from the PlanResult) and the drawer
   processes that draw them (started before the plan is computed);
-- :mod:`.figures`: configuration.png and trajectory.png; :mod:`.film`: the film.
+- :mod:`.figures`: configuration.png and trajectory.png; :mod:`.film`: the film;
+- :mod:`.viewer`: plan.html, the plan in a browser (its data, and the page with plotly.js
+  from ``viewer_page/``).
 """
 
 from ...lazy import lazy_exports

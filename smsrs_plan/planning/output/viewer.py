@@ -209,8 +209,8 @@ def page_data(
         },
         "wheels": None
         if wheels is None
-        else {
-            k: (v if not isinstance(v, list) else [v[i] for i in idx.tolist()])
+        else {  # the per-sample curves at the page's samples, the capacities as they are
+            k: [v[i] for i in idx.tolist()] if isinstance(v, list) and len(v) == len(t_s) else v
             for k, v in wheels.items()
         },
     }

@@ -199,9 +199,12 @@
     } });
     const w = D.wheels;
     if (w) {
-      const perAxis = (rows, a, what, capacity) => [...[0, 1, 2].map((c3) => ({ type: "scatter", mode: "lines",
-        x: t, y: column(rows, c3), yaxis: a, name: `${what} ${"xyz"[c3]}`, line: { color: AXIS[c3], width: 1.5 } })),
-        ...(capacity === null || capacity === undefined ? [] : limitLines([capacity, -capacity], a, `${what} capacity`))];
+      const perAxis = (rows, a, what, capacity) => { // capacity: one value, or one per axis
+        const caps = capacity === null || capacity === undefined ? [] : [].concat(capacity);
+        return [...[0, 1, 2].map((c3) => ({ type: "scatter", mode: "lines", x: t, y: column(rows, c3),
+          yaxis: a, name: `${what} ${"xyz"[c3]}`, line: { color: AXIS[c3], width: 1.5 } })),
+          ...(caps.length ? limitLines([...caps, ...caps.map((v) => -v)], a, `${what} capacity`) : [])];
+      };
       out.push({ title: "wheel momentum (N m s)", traces: (a) => perAxis(w.momentum_N_m_s, a, "momentum", w.momentum_capacity_N_m_s) });
       if (w.torque_N_m) out.push({ title: "wheel torque (N m)", traces: (a) => perAxis(w.torque_N_m, a, "torque", w.torque_capacity_N_m) });
     }
