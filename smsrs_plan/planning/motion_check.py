@@ -62,7 +62,7 @@ __all__ = [
     "batch_clearance",
 ]
 
-_EDGE_MIN_WIDTH = 2.0**-24  # certify_segment bisects an edge down to 2^-24 of its length
+RESOLUTION_M = 1e-9  # an interval over which no clearance can change by more than this is settled
 
 
 class MotionCheck(Result):
@@ -176,10 +176,12 @@ def batch_clearance(chain: Chain) -> BatchClearance:
 
 
 class _Bisection(Result):
-    """What :func:`_bisect` found: ``status`` (``certified``, ``collision``: a checked point is at
-    or within the margin, ``unsettled``: an interval too short or too many checks), ``lower``
-    (the smallest bound of the intervals that closed), ``times``/``clearances`` (every checked
-    point), ``n_checks``."""
+    """What :func:`_bisect` found: ``status`` (``certified``; ``collision``: a checked point is at
+    or within the margin; ``contact``: an interval over which no pair's clearance can change by
+    more than the resolution still reaches the margin, so the motion comes within the
+    resolution of it; ``checks``: ``max_checks`` points checked first), ``lower`` (the smallest
+    bound of the intervals that closed), ``times``/``clearances`` (every checked point),
+    ``n_checks``, ``at`` (the earliest interval left open, for ``contact`` and ``checks``)."""
 
 
 def _bisect(
@@ -190,8 +192,8 @@ def _bisect(
     *,
     margin: float,
     slack: Callable[[np.ndarray], np.ndarray],
-    min_width: float,
     max_checks: float,
+    resolution_m: float = RESOLUTION_M,
     C: np.ndarray | None = None,
     V: np.ndarray | None = None,
 ) -> _Bisection:
@@ -199,10 +201,14 @@ def _bisect(
 
     ``state_at(t)`` → (positions, velocities or None) at an array of times; ``drop(t_a, t_b,
     v_a, v_b)`` → (intervals, pairs) the most each pair's clearance can change over each
-    interval;
-    an interval closes when its :func:`clearance_bound` exceeds ``margin + slack(ends)`` for
-    every pair (``ends``: the smaller end clearance of each interval). ``C``/``V``: the
-    clearances and velocities at ``t`` when already known.
+    interval; an interval closes when its :func:`clearance_bound` exceeds ``margin +
+    slack(ends)`` for every pair (``ends``: the smaller end clearance of each interval), or,
+    once no pair's drop exceeds ``resolution_m`` (m; halving it again would raise the bound by
+    at most half that), when the bound keeps the margin. How short an interval must become
+    depends on how close its ends are to the margin (an end 1 µm above it, approached at a
+    rate of 10 m per unit of the parameter, needs about 1e-7), so the only limit on the width
+    is the floating point one. ``C``/``V``: the clearances and velocities at ``t`` when
+    already known.
     """
     if C is None:
         Q, V = state_at(t)
@@ -213,19 +219,22 @@ def _bisect(
     ca_, cb_ = C[:-1], C[1:]
     va, vb = (None, None) if V is None else (np.abs(V[:-1]), np.abs(V[1:]))
     seen_t, seen_c = [t], [C]
-    status = "collision" if C.min() <= margin else "certified"
+    status, at = ("collision" if C.min() <= margin else "certified"), (math.nan, math.nan)
     while status == "certified":
-        width = tb - ta
-        bound = clearance_bound(ca_, cb_, drop(ta, tb, va, vb)).min(axis=1)
+        dropped = drop(ta, tb, va, vb)
+        bound = clearance_bound(ca_, cb_, dropped).min(axis=1)
         ends = np.minimum(ca_.min(axis=1), cb_.min(axis=1))
-        done = bound - margin > slack(ends)
+        settled = (dropped.max(axis=1) <= resolution_m) | ((tb - ta) <= 4 * np.spacing(tb))
+        done = (bound - margin > slack(ends)) | (settled & (bound >= margin))
         if done.any():
             lower = min(lower, float(bound[done].min()))
         if done.all():
             break
         keep = ~done
-        if width[keep].min() < min_width or n_checks >= max_checks:
-            status = "unsettled"
+        if (settled & keep).any() or n_checks >= max_checks:
+            status = "contact" if (settled & keep).any() else "checks"
+            first = int(np.argmin(np.where(keep, ta, np.inf)))
+            at = (float(ta[first]), float(tb[first]))
             break
         ta, tb, ca_, cb_ = ta[keep], tb[keep], ca_[keep], cb_[keep]
         tm = (ta + tb) / 2
@@ -243,7 +252,7 @@ def _bisect(
             vm = np.abs(Vm)
             va, vb = np.vstack([va[keep], vm]), np.vstack([vm, vb[keep]])
     return _Bisection(
-        status=status, lower=lower, times=seen_t, clearances=seen_c, n_checks=n_checks
+        status=status, lower=lower, times=seen_t, clearances=seen_c, n_checks=n_checks, at=at
     )
 
 
@@ -255,12 +264,14 @@ def certify_segment(
     clearance_m: float = 1e-3,
     c0: np.ndarray | None = None,
     c1: np.ndarray | None = None,
+    max_checks: int = 200_000,
 ) -> bool:
     """True when the straight edge q0 → q1 keeps every moving pair above ``clearance_m`` (m).
 
     Certified, not sampled: the bisection of the module docstring with ``V = |Δq|``. ``c0``,
-    ``c1``: the end clearances when already known. False also when intervals of 2^-24 of the
-    edge would not settle it (a grazing contact).
+    ``c1``: the end clearances when already known. False also when the edge comes within
+    :data:`RESOLUTION_M` of ``clearance_m`` (a contact the bisection cannot settle) or
+    ``max_checks`` configurations would not settle it.
     """
     q0 = np.asarray(q0_rad, float)
     dq = np.asarray(q1_rad, float) - q0
@@ -273,8 +284,7 @@ def certify_segment(
         lambda ta, tb, va, vb: beta * (tb - ta)[:, None],
         margin=float(clearance_m),
         slack=np.zeros_like,
-        min_width=_EDGE_MIN_WIDTH,
-        max_checks=math.inf,
+        max_checks=max_checks,
         C=ends,
     )
     return run.status == "certified"
@@ -289,15 +299,14 @@ def _certify(
     margin: float,
     clearance_tol_m: float,
     target_m: float,
-    min_width: float,
     max_checks: float,
     where: Callable[[float], str],
     motion: str,
 ) -> MotionCheck:
-    """The MotionCheck of a motion checked by :func:`_bisect` from the points ``t``: the moving
-    pairs' smallest clearance found and their certified bound; the pairs no joint moves
-    checked once for overlap. ``where(t)`` says where a point of the motion is, ``motion``
-    what the motion is (both for messages)."""
+    """The MotionCheck of a motion checked by :func:`_bisect` from the points ``t`` (resolution
+    ``clearance_tol_m``): the moving pairs' smallest clearance found and their certified bound;
+    the pairs no joint moves checked once for overlap. ``where(t)`` says where a point of the
+    motion is, ``motion`` what the motion is (both for messages)."""
     clear = batch_clearance(chain)
     n_pairs = len(pair_index(chain)[0])
     Q, V = state_at(t)
@@ -327,12 +336,11 @@ def _certify(
         drop,
         margin=margin,
         slack=lambda ends: np.maximum(clearance_tol_m, np.minimum(target_m, (ends - margin) / 2)),
-        min_width=min_width,
         max_checks=max_checks,
+        resolution_m=clearance_tol_m,
         C=clear(Q),
         V=V,
     )
-    lower = -math.inf if run.status == "unsettled" else run.lower
     t_all, c_all = np.concatenate(run.times), np.vstack(run.clearances)
     n_checks = run.n_checks
     if run.status == "collision":  # where does it begin? 2049 samples up to the first found
@@ -342,36 +350,75 @@ def _certify(
         c_all = np.vstack([c_all, clear(state_at(t_dense)[0])])
         n_checks += t_dense.size
     k, p = (int(i) for i in np.unravel_index(int(np.argmin(c_all)), c_all.shape))
-    pair = clear.moving[p]
-    closest = pair_names(chain, pair)
+    closest = pair_names(chain, clear.moving[p])
     min_c, t_min = float(c_all[k, p]), float(t_all[k])
+    lower = {"certified": run.lower, "collision": min(run.lower, min_c)}.get(run.status, -math.inf)
+    certified = run.status == "certified" and _verdict(lower, margin)
+    msg = _message(
+        run, chain, clear.moving, t_all, c_all, k, p, margin=margin, lower=lower,
+        certified=certified, where=where, motion=motion, resolution_m=clearance_tol_m,
+    )  # fmt: skip
+    collision = run.status == "collision" and min_c <= 0
+    return _check(certified, collision, min_c, lower, closest, t_min, n_checks, msg, margin)
+
+
+def _message(
+    run: _Bisection,
+    chain: Chain,
+    moving: np.ndarray,
+    t_all: np.ndarray,
+    c_all: np.ndarray,
+    k: int,
+    p: int,
+    *,
+    margin: float,
+    lower: float,
+    certified: bool,
+    where: Callable[[float], str],
+    motion: str,
+    resolution_m: float,
+) -> str:
+    """What :func:`_certify` says of a bisection: ``t_all``/``c_all`` every checked point,
+    ``(k, p)`` the point and moving pair of the smallest clearance."""
+    a, b = pair_names(chain, moving[p])
+    min_c, t_min = float(c_all[k, p]), float(t_all[k])
+    smallest = f"smallest clearance {min_c * 1e3:.3f} mm, {a}-{b}, {where(t_min)}"
     if run.status == "collision":
         hit = c_all.min(axis=1) <= (0.0 if min_c <= 0 else margin)
         first = int(np.flatnonzero(hit)[np.argmin(t_all[hit])])
         q = int(np.argmin(c_all[first]))
-        a, b = pair_names(chain, clear.moving[q])
-        c_first = float(c_all[first, q])
+        fa, fb = pair_names(chain, moving[q])
         what = (
             "overlap"
             if min_c <= 0
-            else f"come {c_first * 1e3:.3f} mm apart, closer than the {margin * 1e3:g} mm margin,"
+            else f"come {c_all[first, q] * 1e3:.3f} mm apart, closer than the {margin * 1e3:g} "
+            "mm margin,"
         )
-        return _check(
-            False, min_c <= 0, min_c, min(lower, min_c), closest, t_min, n_checks,
-            f"{'collision' if min_c <= 0 else 'not certified'}: {a} and {b} {what} first "
-            f"{where(float(t_all[first]))} (smallest clearance {min_c * 1e3:.3f} mm, "
-            f"{closest[0]}-{closest[1]}, {where(t_min)})",
-            margin,
-        )  # fmt: skip
-    certified = _verdict(lower, margin)
-    kept = f" (margin {margin * 1e3:g} mm)" if margin > 0 else ""
-    msg = (
-        f"certified collision-free: clearance >= {lower * 1e3:.3f} mm over the {motion}{kept}"
-        if certified
-        else f"not certified: the clearance bound of the {motion} reaches {_margin_word(margin)}"
-        + (" (a grazing contact the bisection cannot settle)" if run.status == "unsettled" else "")
-    )
-    return _check(certified, False, min_c, lower, closest, t_min, run.n_checks, msg, margin)
+        return (
+            f"{'collision' if min_c <= 0 else 'not certified'}: {fa} and {fb} {what} first "
+            f"{where(float(t_all[first]))} ({smallest})"
+        )
+    if certified:
+        kept = f" (margin {margin * 1e3:g} mm)" if margin > 0 else ""
+        return (
+            f"certified collision-free: clearance >= {lower * 1e3:.3f} mm over the {motion}{kept}"
+        )
+    if run.status == "contact":  # an interval settled to the resolution reaches the margin
+        near = np.isin(t_all, run.at)
+        j = int(np.flatnonzero(near)[np.argmin(c_all[near].min(axis=1))])
+        q = int(np.argmin(c_all[j]))
+        ca, cb = pair_names(chain, moving[q])
+        return (
+            f"not certified: the {motion} comes within {resolution_m:.0e} m of "
+            f"{_margin_word(margin)} {where(run.at[0])} ({ca}-{cb} at {c_all[j, q] * 1e3:.6f} "
+            f"mm: a contact at {_margin_word(margin)}; {smallest})"
+        )
+    if run.status == "checks":
+        return (
+            f"not certified: {run.n_checks} configurations checked without settling the "
+            f"clearance bound of the {motion} {where(run.at[0])} ({smallest})"
+        )
+    return f"not certified: the clearance bound of the {motion} reaches {_margin_word(margin)}"
 
 
 def check_segment(
@@ -395,8 +442,8 @@ def check_path(
     Segment k is the parameter interval ``τ ∈ [k, k+1]`` (``s_at_min`` is such a τ: segment
     index + fraction), along which joint j moves ``|Δq_kj|`` per unit of τ: the bisection of the
     module docstring from the waypoints, with the slack and stopping rules of
-    :func:`check_timed` (intervals down to 1e-6 of a segment). ``clearance_margin_m``: the gap
-    (m) every moving pair must keep (0: no overlap).
+    :func:`check_timed`. ``clearance_margin_m``: the gap (m) every moving pair must keep (0: no
+    overlap).
     """
     W = bounds.check_q(waypoints_rad, chain.n_joints, "waypoints_rad", batch=True)
     margin = float(clearance_margin_m)
@@ -425,8 +472,8 @@ def check_path(
 
     return _certify(
         chain, state_at, np.arange(K + 1, dtype=float), drop, margin=margin,
-        clearance_tol_m=clearance_tol_m, target_m=target_m, min_width=1e-6,
-        max_checks=max_checks, where=where, motion="path",
+        clearance_tol_m=clearance_tol_m, target_m=target_m, max_checks=max_checks, where=where,
+        motion="path",
     )  # fmt: skip
 
 
@@ -454,8 +501,12 @@ def check_timed(
     ``dt_s``, intervals whose bound is not above ``clearance_tol_m`` (nor above ``target_m`` or
     half the clearance at its ends, whichever is smaller, so that the bound reported is not
     needlessly loose) are halved, all new midpoints of a level in one batched call, until every
-    bound is positive (certified), a checked time collides (``collision``), an interval shrinks
-    below 1 µs or ``max_checks`` configurations were evaluated (not certified). ``s_at_min`` is
+    bound is positive (certified), a checked time collides (``collision``), an interval over
+    which no pair's clearance can change by more than ``clearance_tol_m`` still reaches the
+    margin (the motion comes within that of it: a contact, not certified) or ``max_checks``
+    configurations were evaluated (not certified). How short an interval becomes is not
+    limited otherwise: an end just above the margin (an IK goal keeps it by 1 µm) is settled
+    by intervals as short as that gap requires. ``s_at_min`` is
     the time (s) of the smallest clearance found, among the pairs the joints move relative to
     each other, as :func:`check_path` reports it; pairs whose distance no joint changes are
     checked once for overlap. With ``clearance_margin_m`` every bound must exceed the margin
@@ -481,7 +532,7 @@ def check_timed(
     return _certify(
         chain, state_at, np.linspace(0.0, T, n_steps + 1), drop,
         margin=float(clearance_margin_m), clearance_tol_m=clearance_tol_m, target_m=target_m,
-        min_width=1e-6, max_checks=max_checks, where=lambda t: f"at t = {t:.3f} s",
+        max_checks=max_checks, where=lambda t: f"at t = {t:.3f} s",
         motion="timed motion",
     )  # fmt: skip
 

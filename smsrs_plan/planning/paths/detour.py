@@ -12,7 +12,8 @@ through two Python callbacks, both backed by the one clearance model of
 - a motion (a straight joint-space segment) is valid only when it is *certified* by
   :func:`~smsrs_plan.planning.motion_check.certify_segment`: the clearance bound of the motion
   check, bisected (all new midpoints of one level in one batched call) until every interval's
-  bound exceeds ``clearance_m`` (valid) or a point or a too-short interval fails (not valid).
+  bound exceeds ``clearance_m`` (valid) or a point fails, or an interval settled to the
+  check's resolution (1e-9 m) still reaches it (not valid).
 
 So every edge OMPL keeps is collision-free by construction. After OMPL's simplifier,
 :func:`straighten_joints` puts the joints the detour does not need back on the straight
