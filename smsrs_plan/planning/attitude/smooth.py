@@ -34,8 +34,8 @@ import time
 
 import casadi as ca
 import numpy as np
-from threadpoolctl import threadpool_limits
 
+from ...blas import one_blas_thread
 from ...model.chain import Chain
 from ...model.compiled import WhenCached, compile_function
 from ...model.dynamics import dynamics
@@ -977,7 +977,7 @@ def smooth_attitude_path(
     t0 = time.perf_counter()
     deadline = t0 + float(time_limit_s)
     results: list[AttitudePathResult] = []
-    with threadpool_limits(1, user_api="blas"):  # small matrices: threads only contend
+    with one_blas_thread(load=("scipy.linalg",)):  # bit for bit (and threads only contend)
         _attempts(results, turns_deg, deadline, chain, q_start_rad, q_goal_rad,
                   attitude_change=attitude_change, waypoints_rad=waypoints_rad,
                   clearance_margin_m=clearance_margin_m, compiled=compiled, **options)  # fmt: skip
