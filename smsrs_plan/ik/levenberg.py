@@ -42,6 +42,7 @@ steps before.
 from __future__ import annotations
 
 import functools
+import threading
 
 import casadi as ca
 import numpy as np
@@ -132,8 +133,8 @@ def task_rows(model: SymbolicModel) -> int:
 
 class _Evaluator:
     """Calls a ``(q, target) → (r, J)`` function through its buffer: no conversion per call.
-    One per function, shared by the tasks of its structure (:func:`evaluator` sets the target);
-    not for concurrent use from several threads."""
+    One per function and thread, shared by the tasks of its structure that thread solves
+    (:func:`evaluator` sets the target)."""
 
     def __init__(self, fun: ca.Function):
         self.n = fun.size1_in(0)
@@ -158,14 +159,21 @@ class _Evaluator:
         return self.r.copy(), self.J_T.T.copy()
 
 
-@functools.lru_cache(maxsize=64)
+_EVALUATORS = threading.local()  # per thread: {function: _Evaluator} (the buffer is not shared)
+
+
 def _evaluator(fun: ca.Function) -> _Evaluator:
-    return _Evaluator(fun)
+    mine = _EVALUATORS.__dict__.setdefault("by_function", {})
+    if fun not in mine:
+        if len(mine) >= 64:  # as many as the functions' own caches keep
+            del mine[next(iter(mine))]
+        mine[fun] = _Evaluator(fun)
+    return mine[fun]
 
 
 def evaluator(fitness: Fitness, compiled: bool | str = True, collisions: bool = True) -> _Evaluator:
-    """The residual/Jacobian evaluator of ``fitness``'s task: the one of its function (cached),
-    set to its target."""
+    """The residual/Jacobian evaluator of ``fitness``'s task: this thread's one of its function
+    (kept), set to its target."""
     ev = _evaluator(residual_jacobian(fitness.model, compiled, collisions))
     ev.target[:] = fitness.target
     return ev

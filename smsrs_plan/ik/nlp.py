@@ -4,7 +4,10 @@ collision constraints, normalised task errors, which errors a task kind scores.
 :func:`solve_nlp` is where every IPOPT problem (the IK's polish and nearest-solution stages, the
 path optimisation, the base-attitude path) is solved: one call of the CasADi ``nlpsol``
 function, its statistics read once, and a user's interrupt turned back into
-``KeyboardInterrupt`` (IPOPT catches SIGINT itself and returns ``User_Requested_Stop``).
+``KeyboardInterrupt`` (IPOPT catches SIGINT itself and returns ``User_Requested_Stop``). One
+solve runs at a time in a process (:data:`IPOPT_LOCK`): IPOPT's linear solver MUMPS is not
+thread-safe (two polishes in two threads crashed the process in ``Function.call``; casadi#3456,
+Ipopt#733), and a solver's statistics are those of its last call.
 
 Every problem takes its symbols from one :class:`~smsrs_plan.model.fitness.SymbolicModel` (and
 through it the chain's :mod:`~smsrs_plan.model.kinematics`); the targets are parameters, so a
@@ -15,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import re
+import threading
 from dataclasses import dataclass
 
 import casadi as ca
@@ -35,10 +39,12 @@ __all__ = [
     "solve_nlp",
     "NLPSolution",
     "check_ipopt_options",
+    "IPOPT_LOCK",
 ]
 
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")  # IPOPT statuses of a solution
 CLEARANCE_MARGIN_M = 1e-6  # the paper's test is strict (d > r_y + r_r): keep a hair of room
+IPOPT_LOCK = threading.Lock()  # one IPOPT solve at a time in a process (module docstring)
 
 
 @dataclass(frozen=True)
@@ -118,10 +124,12 @@ def solve_nlp(solver: ca.Function, **arguments) -> NLPSolution:
     user interrupted it (Ctrl-C), so that an interrupt means the same in every stage: IPOPT's
     own handler says ``User_Requested_Stop``; CasADi, when the signal reached Python's handler
     inside a callback, ``NonIpopt_Exception_Thrown`` (the command line's handler recorded it:
-    :func:`smsrs_plan.interrupts.check`)."""
-    sol = solver(**arguments)
+    :func:`smsrs_plan.interrupts.check`). Holds :data:`IPOPT_LOCK` for the call and its
+    statistics."""
+    with IPOPT_LOCK:
+        sol = solver(**arguments)
+        stats = solver.stats()
     interrupts.check()
-    stats = solver.stats()
     status = str(stats.get("return_status", "?"))
     if status == "User_Requested_Stop":
         raise KeyboardInterrupt

@@ -22,6 +22,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import threading
 import weakref
 from dataclasses import dataclass, field
 
@@ -60,12 +61,14 @@ WHEN_CACHED = "cached"  # compiled=WHEN_CACHED: compiled C if its library is cac
 
 
 _SOLVES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # solves per SymbolicModel
+_SOLVES_LOCK = threading.Lock()
 
 
 def count_solve(model: SymbolicModel) -> int:
     """Count one more solve of ``model``'s task structure in this process; return the count."""
-    n = _SOLVES.get(model, 0) + 1
-    _SOLVES[model] = n
+    with _SOLVES_LOCK:
+        n = _SOLVES.get(model, 0) + 1
+        _SOLVES[model] = n
     return n
 
 
@@ -255,8 +258,8 @@ class Fitness:
     its library is already in the cache and the task structure is solved again
     (:func:`repeated`), else the virtual machine, never running the compiler
     (:class:`~smsrs_plan.model.compiled.WhenCached`). All give the same values. The mapped
-    functions and their buffers are shared per model and batch size: not for concurrent
-    ``batch`` calls from several Python threads.
+    functions and their buffers are shared per model and batch size, each buffer used under its
+    own lock, so ``batch`` may be called from several Python threads.
     """
 
     chain: Chain
@@ -319,16 +322,18 @@ class Fitness:
 
 
 def _evaluate(mapped: tuple, Q: np.ndarray, target: np.ndarray, n: int) -> np.ndarray:
-    """Call a mapped fitness on the rows of C-contiguous ``Q`` in place (no DM conversion)."""
-    fun, buffer, run = mapped
+    """Call a mapped fitness on the rows of C-contiguous ``Q`` in place (no DM conversion); the
+    buffer is shared by every caller of that map, so it is set and run under its lock."""
+    fun, buffer, run, lock = mapped
     out = np.empty(n)
     copies = fun.size2_in(1)  # the map's calls, each with its own copy of the target
     targets = np.ascontiguousarray(np.broadcast_to(target, (copies, target.size)), dtype=float)
-    # ndarray.data: memoryview(array), typed (numpy's stubs give ndarray __buffer__ from Python 3.12)
-    buffer.set_arg(0, Q.reshape(-1).data)  # rows of Q = columns of the 24 x n input
-    buffer.set_arg(1, targets.reshape(-1).data)
-    buffer.set_res(0, out.data)
-    run()
+    with lock:
+        # ndarray.data: memoryview(array) (numpy's stubs give ndarray __buffer__ from Python 3.12)
+        buffer.set_arg(0, Q.reshape(-1).data)  # rows of Q = columns of the 24 x n input
+        buffer.set_arg(1, targets.reshape(-1).data)
+        buffer.set_res(0, out.data)
+        run()
     return out
 
 
@@ -359,12 +364,13 @@ def _mapped_chunks(chunk: ca.Function, k: int, threads: int) -> tuple:
 
 
 def _with_buffer(fun: ca.Function, calls: int, threads: int, points: int) -> tuple:
-    """``fun`` mapped over ``calls`` calls, threaded from MIN_THREADED points on, and its buffer."""
+    """``fun`` mapped over ``calls`` calls, threaded from MIN_THREADED points on, its buffer and
+    the lock a caller holds while it uses the buffer."""
     if threads > 1 and points >= MIN_THREADED:
         mapped = fun.map(calls, "thread", threads)
     else:
         mapped = fun.map(calls, "serial")
-    return (mapped, *mapped.buffer())
+    return (mapped, *mapped.buffer(), threading.Lock())
 
 
 def build_fitness(

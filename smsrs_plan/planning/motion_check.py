@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -141,7 +142,7 @@ class BatchClearance:
     same evaluation without converting CasADi matrices, which cost several times the
     evaluation on large chains). Neighbours keep a constant distance and are left out.
     ``lipschitz_m``: the rows of the Lipschitz matrix of those pairs (m/rad); ``evaluations``
-    counts configurations."""
+    counts the configurations the calling thread evaluated (one object serves every thread)."""
 
     def __init__(self, chain: Chain) -> None:
         kin = kinematics(chain)
@@ -151,18 +152,22 @@ class BatchClearance:
         self.moving = kin.moving
         self.lipschitz_m = kin.lipschitz[kin.moving]
         self.n = chain.n_joints
-        self.evaluations = 0
+        self._counts = threading.local()
+
+    @property
+    def evaluations(self) -> int:
+        return int(getattr(self._counts, "n", 0))
 
     def __call__(self, Q_rad: np.ndarray) -> np.ndarray:
         """(N, n_joints) joint angles (rad) → (N, moving pairs) clearances (m)."""
         Q = np.atleast_2d(np.asarray(Q_rad, float))
         N = Q.shape[0]
-        self.evaluations += N
+        self._counts.n = self.evaluations + N
         size = 1 << (N - 1).bit_length()
         call = self._maps.get(size)
         if call is None:
             fn = self.single if size == 1 else self.single.map(size)
-            call = self._maps[size] = PointCall(fn)
+            call = self._maps.setdefault(size, PointCall(fn))  # one per size, whichever thread
         X = np.empty((size, self.n))  # row k: configuration k (CasADi's column-major n x size)
         X[:N] = Q
         X[N:] = Q[-1]

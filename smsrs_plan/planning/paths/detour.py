@@ -21,14 +21,20 @@ start → goal line: a random sampling planner moves every joint out and back, w
 jerk-limited trajectory takes is set by the joint that travels farthest and by how far the
 others lag or lead it at the waypoints. The returned path is checked once more by
 :func:`~smsrs_plan.planning.motion_check.check_path`. OMPL's messages are silenced,
-and its random numbers are seeded from ``seed`` (``ompl.util.RNG.setSeed``).
+and its random numbers are seeded from ``seed`` (``ompl.util.RNG.setSeed``). That seed is the
+process's (every RNG OMPL makes draws its seed from it in turn), so one detour runs at a time
+(:data:`OMPL_LOCK`): two in two threads would take each other's seeds.
 
 Angles in radians, lengths in metres, times in seconds.
 """
 
 from __future__ import annotations
 
+import functools
+import threading
 import time
+from collections.abc import Callable
+from typing import ParamSpec, TypeVar
 
 import numpy as np
 
@@ -36,6 +42,20 @@ from ...model.chain import Chain
 from ...model.result import Result
 from ..motion_check import BatchClearance, batch_clearance, certify_segment, check_path
 from ..options import DETOUR_TIME_S
+
+OMPL_LOCK = threading.Lock()  # one detour at a time in a process (module docstring)
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
+
+
+def _one_at_a_time(fun: Callable[_P, _R]) -> Callable[_P, _R]:
+    @functools.wraps(fun)
+    def run(*args: _P.args, **kwargs: _P.kwargs) -> _R:
+        with OMPL_LOCK:
+            return fun(*args, **kwargs)
+
+    return run
+
 
 __all__ = [
     "DetourResult",
@@ -129,6 +149,7 @@ def joint_space(chain: Chain):
     return space
 
 
+@_one_at_a_time
 def find_detour(
     chain: Chain,
     q_start_rad: np.ndarray,
