@@ -236,9 +236,10 @@ def _bisect(
         if done.all():
             break
         keep = ~done
-        if (settled & keep).any() or n_checks >= max_checks:
-            status = "contact" if (settled & keep).any() else "checks"
-            first = int(np.argmin(np.where(keep, ta, np.inf)))
+        touching = settled & keep
+        if touching.any() or n_checks >= max_checks:
+            status = "contact" if touching.any() else "checks"
+            first = int(np.argmin(np.where(touching if touching.any() else keep, ta, np.inf)))
             at = (float(ta[first]), float(tb[first]))
             break
         ta, tb, ca_, cb_ = ta[keep], tb[keep], ca_[keep], cb_[keep]
