@@ -19,17 +19,17 @@ if __name__ == "__main__":  # python -m smsrs_plan.cli: the interrupt policy bef
 
 import argparse
 import contextlib
+import functools
 import io
 import json
 import logging
-import math
 import os
 import sys
 import traceback
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import NoReturn, TextIO
+from typing import Any, NoReturn, TextIO
 
 from . import interrupts, sim
 from .model import bounds
@@ -152,12 +152,9 @@ def _plan(args: argparse.Namespace) -> int:
         print(f"smsrs-plan: no plan: {err}", file=sys.stderr)
         return EXIT_NO_PLAN
     if res.ik is not None and not res.ik.reached:
-        worst = max(res.ik.pairs, key=lambda p: p["fitness"])
         log.warning(
-            f"warning: the goal {res.goal.name} is only a best compromise (fitness "
-            f"{res.ik.fitness:.3e}; {worst['from']} -> {worst['to']} off by "
-            f"{worst['position_error_m'] * 1e3:.1f} mm, {worst['attitude_error_deg']:.1f} "
-            "deg); the plan goes there (--strict refuses)"
+            f"warning: the goal {res.goal.name} is {res.ik.compromise()}; the plan goes there "
+            "(--strict refuses)"
         )
     written = write_plan(res, out, animation=args.animation)
     out, doc = written.path, written.document
@@ -202,41 +199,36 @@ def _short(text: str) -> str:
     return repr(text if len(text) <= 40 else text[:37] + "...")
 
 
-def _positive_float(text: str) -> float:
-    """An argparse type: a finite number > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, not {_short(text)}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, not {_short(text)}")
-    return value
+def _typed(whole: bool, check: Callable[[Any], Any], name: str):
+    """An argparse type: the text read as a whole number (``whole``) or a number, then checked
+    by ``check`` (a check of :mod:`~smsrs_plan.model.bounds` or of an option, whose messages
+    start with ``name``): one rule for the API and the command line."""
 
-
-def _whole_number(minimum: int, rule: str, maximum: int | None = None):
-    """An argparse type: a whole number ≥ ``minimum`` (and ≤ ``maximum``); ``rule`` says so."""
-
-    def parse(text: str) -> int:
+    def parse(text: str):
         try:
-            value = int(text)
+            value = int(text) if whole else float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"must be a whole number, not {_short(text)}"
-            ) from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"{rule}, not {value}")
-        if maximum is not None and value > maximum:
-            raise argparse.ArgumentTypeError(f"must be at most {maximum}, not {value}")
-        return value
+            what = "a whole number" if whole else "a number"
+            raise argparse.ArgumentTypeError(f"must be {what}, not {_short(text)}") from None
+        try:
+            return check(value)
+        except (TypeError, ValueError) as err:
+            raise argparse.ArgumentTypeError(str(err).removeprefix(f"{name} ")) from None
 
     return parse
 
 
+def _bounded(whole: bool, check: Callable[..., Any], **limits: Any):
+    """An argparse type checked by one of :mod:`~smsrs_plan.model.bounds`' checks."""
+    return _typed(whole, functools.partial(check, name="value", **limits), "value")
+
+
+_positive_float = _bounded(False, bounds.check_real, minimum=0.0, strict_minimum=True)
+_seed = _bounded(True, bounds.check_seed)
+
+
 def _count(maximum: int):
-    return _whole_number(1, "must be at least 1", maximum)
-
-
-_seed = _whole_number(0, "must not be negative", bounds.SEED_MAX)
+    return _bounded(True, bounds.check_count, maximum=maximum)
 
 
 def _option_type(name: str):
@@ -244,20 +236,9 @@ def _option_type(name: str):
     then checked by the option's own check (one rule for the API and the command line)."""
     from .planning.options import check_option, option_kind
 
-    kind = option_kind(name)
-
-    def parse(text: str):
-        try:
-            value = int(text) if kind in ("seed", "count") else float(text)
-        except ValueError:
-            what = "a whole number" if kind in ("seed", "count") else "a number"
-            raise argparse.ArgumentTypeError(f"must be {what}, not {_short(text)}") from None
-        try:
-            return check_option(name, value)
-        except (TypeError, ValueError) as err:
-            raise argparse.ArgumentTypeError(str(err).removeprefix(f"{name} ")) from None
-
-    return parse
+    return _typed(
+        option_kind(name) in ("seed", "count"), functools.partial(check_option, name), name
+    )
 
 
 def _add_plan_options(

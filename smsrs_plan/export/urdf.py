@@ -49,7 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..model.chain import DEFAULT_MASS_KG, Chain, Module, Row, as_chain, dh_transform
+from ..model.chain import DEFAULT_MASS_KG, SIDES, Chain, Module, Row, as_chain, dh_transform
 from ..model.files import InputError
 from ..writing import OutputError, write_atomic
 
@@ -169,7 +169,6 @@ def urdf_robot(chain: Chain):
     base = next(m for m in chain.modules if m.side == "base")
     links = [_link(y, base.name, base)]
     joints = []
-    joint_names = iter(chain.joint_names)
 
     def attach_extra(parent: str, modules: list[Module]) -> None:
         for m in modules:  # further modules on a frame that already has a link: fixed, coincident
@@ -185,13 +184,13 @@ def urdf_robot(chain: Chain):
             )
 
     attach_extra(base.name, [m for m in at_frame.get(("a", 0), []) if m is not base])
-    for side, rows in (("a", chain.rows_a), ("b", chain.rows_b)):
+    for side in SIDES:
         parent = base.name
-        for k, row in enumerate(rows, start=1):
+        for k, (row, joint) in enumerate(chain.row_walk(side), start=1):
             here = at_frame.get((side, k), [])
             child = here[0].name if here else f"side_{side}_frame{k}"
             links.append(_link(y, child, here[0] if here else None))
-            if row.fixed:
+            if joint is None:
                 joints.append(
                     y.Joint(
                         name=f"{side}_fixed{k}",
@@ -204,7 +203,7 @@ def urdf_robot(chain: Chain):
             else:
                 joints.append(
                     y.Joint(
-                        name=next(joint_names),
+                        name=chain.joint_names[joint],
                         type="revolute",
                         parent=parent,
                         child=child,

@@ -85,6 +85,23 @@ class IKResult(Result):
       touch: gap < CONTACT_TOL_M, or overlap)
     """
 
+    def compromise(self) -> str:
+        """How the target is missed, for a sentence about this answer: ``met only as a best
+        compromise (fitness F > tol; residual in a1 -> a4: 12.3 mm, 4.5 deg, ...)``, the pairs
+        of :attr:`residual_pairs` (every pair when none carries a share), in mm and deg."""
+        residual = {(p["from"], p["to"]) for p in self.residual_pairs}
+        pairs = [p for p in self.pairs if (p["from"], p["to"]) in residual] or self.pairs
+        return (
+            f"met only as a best compromise (fitness {self.fitness:.3e} > {self.reached_tol:g}; "
+            "residual in "
+            + ", ".join(
+                f"{p['from']} -> {p['to']}: {p['position_error_m'] * 1e3:.1f} mm, "
+                f"{p['attitude_error_deg']:.1f} deg"
+                for p in pairs
+            )
+            + ")"
+        )
+
     def to_json_dict(self) -> dict:
         """The ``smsrs-plan ik --json`` object: degrees and metres, joint-vector order (docs/design.md)."""
         return {
@@ -498,9 +515,8 @@ def _result(fitness: Fitness, q: np.ndarray, *, reached_tol: float, **extra) -> 
     f, f_pose, f_ca = fitness.terms(q)
     clearance = fitness.clearances_m(q)
     collision_free = bool(np.all(clearance > 0))
-    moving = fitness.model.kin.moving
-    considered = moving if moving.size else np.arange(clearance.size)
-    k_min = int(considered[np.argmin(clearance[considered])])
+    counted = fitness.model.kin.counted_pairs
+    k_min = int(counted[np.argmin(clearance[counted])])
     i_min, j_min = fitness.model.module_pairs[k_min]
     margin = fitness.clearance_margin_m
     margin_kept = bool(clearance[k_min] >= margin) if margin > 0 else collision_free

@@ -24,6 +24,7 @@ __all__ = [
     "Row",
     "Module",
     "Chain",
+    "SIDES",
     "load_chain",
     "as_chain",
     "dh_transform",
@@ -31,6 +32,8 @@ __all__ = [
     "DEFAULT_MASS_KG",
     "cube_inertia_kg_m2",
 ]
+
+SIDES = ("a", "b")  # the two sides of the chain, in joint-vector order
 
 _ROW_FIELDS = {
     "alpha_deg",
@@ -163,12 +166,43 @@ class Chain:
     def n_joints(self) -> int:
         return len(self.joint_rows)
 
+    def rows(self, side: str) -> tuple[Row, ...]:
+        """The D-H rows of side ``"a"`` or ``"b"``, from the base outward."""
+        return {"a": self.rows_a, "b": self.rows_b}[side]
+
+    @functools.cached_property
+    def _walks(self) -> dict[str, tuple[tuple[Row, int | None], ...]]:
+        walks, k = {}, 0
+        for side in SIDES:
+            steps = []
+            for row in self.rows(side):
+                steps.append((row, None if row.fixed else k))
+                k += 0 if row.fixed else 1
+            walks[side] = tuple(steps)
+        return walks
+
+    def row_walk(self, side: str) -> tuple[tuple[Row, int | None], ...]:
+        """The D-H row walk of side ``"a"`` or ``"b"``: its rows from the base outward, each
+        with the joint-vector index of the joint it turns (None: a fixed row). Link frame ``k``
+        of the side is the product of the transforms of its first ``k`` rows (frame 0: the
+        base's); side b's joints follow side a's in the joint vector."""
+        return self._walks[side]
+
+    def side_joints(self, side: str, link: int | None = None) -> range:
+        """The joint-vector indices of the joints of side ``side`` (``"base"`` has none) between
+        the base and link frame ``link`` of that side (default: all of the side's joints)."""
+        if side == "base":
+            return range(0)
+        walk = self._walks[side]
+        first = sum(not r.fixed for r in self.rows_a) if side == "b" else 0
+        return range(first, first + sum(k is not None for _, k in walk[:link]))
+
     @functools.cached_property
     def joint_names(self) -> tuple[str, ...]:
         """``qa1..qaN`` then ``qb1..qbM``: actuated joints of each side, from the base outward."""
-        na = sum(not r.fixed for r in self.rows_a)
-        nb = sum(not r.fixed for r in self.rows_b)
-        return tuple(f"qa{k}" for k in range(1, na + 1)) + tuple(f"qb{k}" for k in range(1, nb + 1))
+        return tuple(
+            f"q{side}{k}" for side in SIDES for k in range(1, len(self.side_joints(side)) + 1)
+        )
 
     def _joint_array(self, attr: str) -> np.ndarray:
         values = np.array([getattr(r, attr) for r in self.joint_rows])
@@ -211,6 +245,17 @@ class Chain:
     def chain_order(self, module: Module) -> tuple[int, int]:
         """Sort key along the chain: (0 for base/side a, 1 for side b; link index outward)."""
         return (1 if module.side == "b" else 0, module.link)
+
+    def modules_outward(self, side: str) -> tuple[int, ...]:
+        """Indices (``modules`` order) of the modules of ``side`` (``"base"``, ``"a"`` or
+        ``"b"``) from the base outward."""
+        mods = [i for i, m in enumerate(self.modules) if m.side == side]
+        return tuple(sorted(mods, key=lambda i: self.modules[i].link))
+
+    @functools.cached_property
+    def total_mass_kg(self) -> float:
+        """The satellite's mass: the modules' (the joint assemblies carry none), kg."""
+        return float(sum(float(m.mass_kg) for m in self.modules))
 
     def within_limits(self, q_rad: np.ndarray, tol_rad: float = 1e-9) -> np.ndarray:
         q = np.asarray(q_rad, dtype=float)

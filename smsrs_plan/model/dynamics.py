@@ -32,7 +32,12 @@ import casadi as ca
 import numpy as np
 
 from .bounds import check_q
-from .chain import Chain, cos_sin, dh_transform  # cos_sin: the model's exact 0 / ±1 constants
+from .chain import (  # cos_sin: the model's exact 0 / ±1 constants
+    SIDES,
+    Chain,
+    cos_sin,
+    dh_transform,
+)
 from .kinematics import Kinematics, kinematics
 from .rotations import skew_matrices
 
@@ -140,13 +145,11 @@ def _omega_along(chain: Chain, q: ca.SX, v: ca.SX) -> ca.SX:
     then, with the base held, ``H v = Σ m r × ṗ + I ω`` about the centre of mass and
     ``ω_b = −I_sys⁻¹ H v``. One pass over the rows, where ``A_omega`` has a Jacobian per module."""
     frames = {"base": [(ca.SX.eye(4), ca.SX.zeros(3), ca.SX.zeros(3))]}  # (T, ω, ṗ of origin)
-    q_a = sum(not r.fixed for r in chain.rows_a)
-    for side, rows, offset in (("a", chain.rows_a, 0), ("b", chain.rows_b, q_a)):
+    for side in SIDES:
         T, w, pd = ca.SX.eye(4), ca.SX.zeros(3), ca.SX.zeros(3)
         out = [(T, w, pd)]
-        k = offset
-        for row in rows:
-            if row.fixed:
+        for row, k in chain.row_walk(side):
+            if k is None:
                 T_new = T @ ca.DM(
                     dh_transform(row.alpha_rad, row.a_m, 0.0, row.d_m, row.theta_offset_rad)
                 )
@@ -156,7 +159,6 @@ def _omega_along(chain: Chain, q: ca.SX, v: ca.SX) -> ca.SX:
                     row.alpha_rad, row.a_m, q[k], row.d_m, row.theta_offset_rad
                 )
                 w_new = w + T_new[:3, 2] * v[k]
-                k += 1
             pd = pd + ca.cross(w, T_new[:3, 3] - T[:3, 3])
             T, w = T_new, w_new
             out.append((T, w, pd))
@@ -169,7 +171,7 @@ def _omega_along(chain: Chain, q: ca.SX, v: ca.SX) -> ca.SX:
         c = T[:3, 3] + R @ ca.DM(np.asarray(m.com_offset_m, float))
         parts.append((mass, c, R @ ca.DM(np.asarray(m.inertia_kg_m2, float)) @ R.T, w,
                       pd + ca.cross(w, c - T[:3, 3])))  # fmt: skip
-    M = float(sum(masses))
+    M = chain.total_mass_kg
     com = sum((mi * c for mi, c, _, _, _ in parts), ca.SX.zeros(3)) / M
     I_sys, L = ca.SX.zeros(3, 3), ca.SX.zeros(3)
     for mi, c, Ii, w, cd in parts:
@@ -195,7 +197,7 @@ def dynamics(chain: Chain) -> Dynamics:
     kin = kinematics(chain)
     q = kin.q
     masses = [float(m.mass_kg) for m in chain.modules]
-    M = float(sum(masses))
+    M = chain.total_mass_kg
     rho, inertia, Jv, Jw = [], [], [], []
     for T, m in zip(kin.frames, chain.modules):
         R = T[:3, :3]
@@ -264,39 +266,34 @@ def _geometry(chain: Chain) -> tuple:
     each joint's row, each module's link frame and the joints before it, the mass properties."""
 
     sides = []
-    offset = 0
-    for side, rows in (("a", chain.rows_a), ("b", chain.rows_b)):
+    for side in SIDES:
+        walk = chain.row_walk(side)
         const = []
-        for r in rows:
+        for r, _ in walk:
             ca_, sa = cos_sin(r.alpha_rad)
             c0, s0 = cos_sin(r.theta_offset_rad)
             const.append((ca_, sa, r.a_m, r.d_m, c0, s0, r.fixed))
-        sides.append((side, const, offset))
-        offset += sum(not r.fixed for r in rows)
+        joints = np.array([-1 if k is None else k for _, k in walk], dtype=int)  # -1: fixed
+        sides.append((side, const, joints))
     # the modules joint k moves are those of its side from some link on: per side, its modules
     # ordered outward, and per joint the first of them it moves (sums over a joint's modules are
     # then suffix sums along the side, no matrix product)
     order: list[int] = []
     first = np.zeros(chain.n_joints, dtype=int)
-    k = 0
-    for side, rows in (("a", chain.rows_a), ("b", chain.rows_b)):
-        mods = sorted(
-            (i for i, m in enumerate(chain.modules) if m.side == side),
-            key=lambda i: chain.modules[i].link,
-        )
+    for side in SIDES:
+        mods = chain.modules_outward(side)
         links = np.array([chain.modules[i].link for i in mods], dtype=int)
         base = len(order)
         order += mods
-        for row_index, r in enumerate(rows, start=1):
-            if not r.fixed:  # rows 1..link lie between the base and a module at ``link``
+        for row_index, (_, k) in enumerate(chain.row_walk(side), start=1):
+            if k is not None:  # rows 1..link lie between the base and a module at ``link``
                 first[k] = base + int(np.searchsorted(links, row_index))
-                k += 1
     masses = np.array([float(m.mass_kg) for m in chain.modules])
     inertia = np.array([np.asarray(m.inertia_kg_m2, float) for m in chain.modules])
     com_offset = np.array([np.asarray(m.com_offset_m, float) for m in chain.modules])
     side_end = np.zeros(chain.n_joints, dtype=int)  # where the joint's side ends in ``order``
-    n_a = sum(not r.fixed for r in chain.rows_a)
-    n_mod_a = sum(m.side == "a" for m in chain.modules)
+    n_a = len(chain.side_joints("a"))
+    n_mod_a = len(chain.modules_outward("a"))
     side_end[:n_a], side_end[n_a:] = n_mod_a, len(order)
     return sides, np.array(order, dtype=int), first, side_end, masses, inertia, com_offset
 
@@ -327,11 +324,10 @@ def _momentum_maps(chain: Chain, Q: np.ndarray) -> tuple:
     o = np.zeros((N, n, 3))  # a point of each axis
     cq, sq = np.cos(Q), np.sin(Q)
     link_frames = {"base": [np.broadcast_to(np.eye(4), (N, 4, 4))]}
-    for side, const, offset in sides:
+    for side, const, joint in sides:  # joint: the joint of each row (fixed rows: -1, unused)
         # every row's D-H transform at every configuration at once: (rows, N, 4, 4)
         C = np.array([row[:6] for row in const])  # cos α, sin α, a, d, cos θ0, sin θ0
         fixed = np.array([row[6] for row in const], dtype=bool)
-        joint = offset + np.cumsum(~fixed) - 1  # the joint of each row (fixed rows: unused)
         c_q = np.where(fixed[:, None], 1.0, cq.T[np.maximum(joint, 0)])
         s_q = np.where(fixed[:, None], 0.0, sq.T[np.maximum(joint, 0)])
         ca_, sa, a, d, c0, s0 = (C[:, j, None] for j in range(6))

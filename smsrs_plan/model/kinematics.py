@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from .bounds import check_q
-from .chain import Chain, Row, dh_transform
+from .chain import SIDES, Chain, Row, dh_transform
 
 __all__ = [
     "Kinematics",
@@ -91,17 +91,14 @@ def _fixed_transform(row: Row) -> ca.DM:
 def _module_frames(chain: Chain, q: ca.SX) -> list[ca.SX]:
     """4x4 symbolic pose of every module in the base frame, in ``chain.modules`` order."""
     frames = {"base": [ca.SX.eye(4)]}
-    q_a = sum(not r.fixed for r in chain.rows_a)
-    for side, rows, offset in (("a", chain.rows_a, 0), ("b", chain.rows_b, q_a)):
+    for side in SIDES:
         T = ca.SX.eye(4)
         link_frames = [T]
-        k = offset
-        for row in rows:
-            if row.fixed:
+        for row, k in chain.row_walk(side):
+            if k is None:
                 T = T @ _fixed_transform(row)
             else:
                 T = T @ dh_transform(row.alpha_rad, row.a_m, q[k], row.d_m, row.theta_offset_rad)
-                k += 1
             link_frames.append(T)
         frames[side] = link_frames
     return [frames[m.side][m.link] for m in chain.modules]
@@ -110,12 +107,7 @@ def _module_frames(chain: Chain, q: ca.SX) -> list[ca.SX]:
 def _module_joints(chain: Chain, module: int) -> set[int]:
     """Joint indices (joint-vector order) between the base and a module."""
     m = chain.modules[module]
-    if m.side == "a":
-        return set(range(sum(not r.fixed for r in chain.rows_a[: m.link])))
-    if m.side == "b":
-        offset = sum(not r.fixed for r in chain.rows_a)
-        return set(range(offset, offset + sum(not r.fixed for r in chain.rows_b[: m.link])))
-    return set()
+    return set(chain.side_joints(m.side, m.link))
 
 
 def joints_between(chain: Chain, i: int, j: int) -> np.ndarray:
@@ -141,12 +133,13 @@ def lipschitz_matrix(chain: Chain) -> np.ndarray:
     whose distance no joint can change (neighbours: every joint axis between them passes through
     one of the two centres).
     """
-    arcs = {"a": _arc_lengths(chain.rows_a), "b": _arc_lengths(chain.rows_b)}
-    joints = []  # (side, row index 1.., arc of its axis point)
-    for side, rows in (("a", chain.rows_a), ("b", chain.rows_b)):
-        for k, row in enumerate(rows, start=1):
-            if not row.fixed:
-                joints.append((side, k, arcs[side][k]))
+    arcs = {side: _arc_lengths(chain.rows(side)) for side in SIDES}
+    joints = [  # (side, row index 1.., arc of its axis point), in joint-vector order
+        (side, k, arcs[side][k])
+        for side in SIDES
+        for k, (_, joint) in enumerate(chain.row_walk(side), start=1)
+        if joint is not None
+    ]
 
     def place(m):
         side = "a" if m.side == "base" else m.side
@@ -177,7 +170,8 @@ class Kinematics:
     - ``module_pairs``: every unordered module pair; ``sq_distance``: their squared centre
       distances (SX, m²); ``min_distance_m``: ``r_i + r_j`` per pair (m)
     - ``lipschitz``: :func:`lipschitz_matrix`; ``moving``: indices of the pairs whose distance
-      the joints can change (a nonzero row of it): the only pairs a constraint needs
+      the joints can change (a nonzero row of it): the only pairs a constraint needs;
+      :attr:`counted_pairs`: the pairs a check or a report counts
     """
 
     chain: Chain
@@ -198,6 +192,14 @@ class Kinematics:
     def joints_between(self, i: int, j: int) -> np.ndarray:
         """See :func:`joints_between`."""
         return joints_between(self.chain, i, j)
+
+    @functools.cached_property
+    def counted_pairs(self) -> np.ndarray:
+        """The pairs that count (indices, :attr:`module_pairs` order): those whose clearance a
+        check, a margin and a report are about. The :attr:`moving` pairs (neighbours keep a
+        fixed gap, which says nothing of a motion), or every pair of a chain in which none
+        moves."""
+        return self.moving if self.moving.size else np.arange(len(self.module_pairs))
 
     @functools.cached_property
     def clearance_moving(self) -> ca.SX:

@@ -29,6 +29,7 @@ from ..model.cases import (
     base_pose_from_plan,
     case_from_document,
     chain_file,
+    checked_pose,
     joint_angles,
     plan_end_name,
     state_from_document,
@@ -164,7 +165,8 @@ def check_state(
     """One rule for touching: a state whose closest pair is nearer than
     ``bounds.STATE_CLEARANCE_M`` (1 µm, a thousand times the clearance below which the motion
     check stops) is refused, so every accepted state is one the motion check can leave; and one
-    for the margin: a moving pair closer than ``margin_m`` is refused too (InputError)."""
+    for the margin: a pair that counts (``kinematics(chain).counted_pairs``) closer than
+    ``margin_m`` is refused too (InputError)."""
     c = pair_clearances_m(chain, q)
     k = int(np.argmin(c))
     if c[k] < bounds.STATE_CLEARANCE_M:
@@ -176,9 +178,9 @@ def check_state(
             f"modules {i} and {j} {what} (clearance {c[k]:.3g} m, less than "
             f"{bounds.STATE_CLEARANCE_M:g} m): the {role} must be collision-free",
         )
-    moving = kinematics(chain).moving
-    if margin_m > 0 and moving.size:
-        k = int(moving[np.argmin(c[moving])])
+    counted = kinematics(chain).counted_pairs
+    if margin_m > 0:
+        k = int(counted[np.argmin(c[counted])])
         if c[k] < margin_m:
             i, j = pair_names(chain, k)
             raise InputError(
@@ -244,7 +246,8 @@ def _plan_endpoint(path: Path, doc: dict, chain: Chain, margin_m: float) -> Endp
 
 
 def _result_endpoint(res: Any, chain: Chain, margin_m: float) -> Endpoint:
-    """The end configuration of an earlier PlanResult as a start, checked like joint angles."""
+    """The end configuration of an earlier PlanResult as a start, checked like joint angles;
+    its end base pose checked (and its rotation projected) as a plan.json's is."""
     if res.chain.joint_names != chain.joint_names:
         raise ValueError(
             f"the start (PlanResult) was planned on chain {res.chain.name}, not on "
@@ -255,15 +258,11 @@ def _result_endpoint(res: Any, chain: Chain, margin_m: float) -> Endpoint:
     ff = res.free_floating
     R = bounds.check_q(np.asarray(ff.R_final, float).reshape(-1), 9, "the start's base rotation")
     p = bounds.check_q(np.asarray(ff.p_final_m, float).reshape(-1), 3, "the start's base position")
-    R = R.reshape(3, 3)
-    defect = float(np.linalg.norm(R.T @ R - np.eye(3)))
-    if defect > 1e-9 or np.linalg.det(R) <= 0:
-        raise ValueError(
-            f"the start (PlanResult)'s final base attitude free_floating.R_final is not a "
-            f"rotation (‖RᵀR − I‖ = {defect:.3g}, det {np.linalg.det(R):.3g})"
-        )
     T = np.eye(4)
-    T[:3, :3], T[:3, 3] = R, p
+    T[:3, :3], T[:3, 3] = R.reshape(3, 3), p
+    # the rule of a plan.json's end pose (cases.base_pose_from_plan): one check for both
+    fields = ("free_floating.R_final", "free_floating.p_final_m")
+    T, _ = checked_pose(T, source="start (PlanResult)", where="free_floating", parts=fields)
     return Endpoint(
         name=res.goal.name, kind="plan", source="(PlanResult)", case=None, q_rad=q, base_pose=T
     )

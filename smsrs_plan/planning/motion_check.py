@@ -30,8 +30,8 @@ give ``V``:
 
 With a clearance margin ``m`` "certified" means the bound is at least ``m`` over the whole motion.
 The pairs that count are those the joints move relative to each other
-(``kinematics(chain).moving``): a pair of neighbours keeps a fixed gap (107.18 mm on smsrs9),
-checked once, and is left out of the clearance the check reports (:func:`reported_pairs`).
+(``kinematics(chain).counted_pairs``): a pair of neighbours keeps a fixed gap (107.18 mm on
+smsrs9), checked once, and is left out of the clearance the check reports.
 """
 
 from __future__ import annotations
@@ -52,7 +52,6 @@ from ..model.result import Result
 __all__ = [
     "MotionCheck",
     "clearance_bound",
-    "reported_pairs",
     "check_segment",
     "check_path",
     "check_timed",
@@ -89,14 +88,6 @@ def clearance_bound(c_a: Any, c_b: Any, drop_m: Any) -> Any:
     rate ``L @ V`` times the interval's width): ``(c_a + c_b − drop_m) / 2``. Works on numbers,
     numpy arrays and CasADi expressions alike."""
     return (c_a + c_b - drop_m) / 2
-
-
-def reported_pairs(chain: Chain) -> np.ndarray:
-    """Indices (:func:`~smsrs_plan.model.kinematics.module_pairs` order) of the pairs whose
-    clearance a check or a report gives: the pairs the joints move relative to each other, or
-    every pair of a chain in which none moves."""
-    moving = kinematics(chain).moving
-    return moving if moving.size else np.arange(len(pair_index(chain)[0]))
 
 
 def _check(

@@ -41,7 +41,7 @@ from ..ik.solve import IKResult, default_compiled, result_at, solve_fitness
 from ..model.cases import Case
 from ..model.chain import Chain
 from ..model.fitness import Fitness, build_fitness
-from ..model.kinematics import pair_clearances_m
+from ..model.kinematics import kinematics, pair_clearances_m
 from ..model.result import Result
 from ..progress import progress
 from .attitude.physics import (
@@ -52,7 +52,7 @@ from .attitude.physics import (
 )
 from .attitude.smooth import smooth_attitude_path
 from .endpoints import Endpoint, Endpoints, resolve_endpoints
-from .motion_check import MotionCheck, check_segment, reported_pairs, sampled_collision
+from .motion_check import MotionCheck, check_segment, sampled_collision
 from .options import DEFAULT_CLEARANCE_MARGIN_M, PlanOptions, plan_options
 from .paths.detour import find_detour
 from .paths.pathopt import find_path, shorten_path
@@ -119,19 +119,7 @@ def _solve(fitness: Fitness, options: PlanOptions) -> IKResult:
 
 def _refuse_compromise(res: IKResult, role: str) -> None:
     if not res.reached:
-        residual = {(p["from"], p["to"]) for p in res.residual_pairs}
-        pairs = [p for p in res.pairs if (p["from"], p["to"]) in residual] or res.pairs
-        raise CompromiseError(
-            f"the {role} {res.case} is met only as a best compromise (fitness "
-            f"{res.fitness:.3e} > {res.reached_tol:g}; residual in "
-            + ", ".join(
-                f"{p['from']} -> {p['to']}: {p['position_error_m'] * 1e3:.1f} "
-                f"mm, {p['attitude_error_deg']:.1f} deg"
-                for p in pairs
-            )
-            + ")",
-            res,
-        )
+        raise CompromiseError(f"the {role} {res.case} is {res.compromise()}", res)
 
 
 def configurations(ends: Endpoints, options: PlanOptions) -> Configurations:
@@ -430,7 +418,7 @@ def _plan_result(
         check=motion.check,
         path_check=motion.path_check,
         sample_clearance_m=C.min(axis=1),
-        sample_clearance_varying_m=C[:, reported_pairs(ends.chain)].min(axis=1),
+        sample_clearance_varying_m=C[:, kinematics(ends.chain).counted_pairs].min(axis=1),
         joint_motion_rad=conf.q_goal_rad - conf.q_start_rad,
         chain=ends.chain,
         free_floating=motion.report,

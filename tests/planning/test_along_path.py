@@ -8,9 +8,8 @@ import numpy as np
 import pytest
 from uneven import uneven_limits  # tests/planning is on sys.path
 
-from smsrs_plan.model.kinematics import pair_clearances_m
+from smsrs_plan.model.kinematics import kinematics, pair_clearances_m
 from smsrs_plan.planning.attitude.physics import base_poses, rotation_angle_deg
-from smsrs_plan.planning.motion_check import reported_pairs
 from smsrs_plan.planning.timing import along_path
 from smsrs_plan.planning.timing.along_path import (
     SProfile,
@@ -384,7 +383,7 @@ def test_timed_check_certifies_a_clear_path_and_finds_a_collision(chain):
     chk = res.timed_check
     assert chk.success and chk.clearance_margin_m == 0.005
     Q, _, _, _ = joint_state(path, *res.s_profile(np.linspace(0, res.duration_s, 2001)))
-    dense = pair_clearances_m(chain, Q)[:, reported_pairs(chain)].min()
+    dense = pair_clearances_m(chain, Q)[:, kinematics(chain).counted_pairs].min()
     assert chk.clearance_lower_bound_m <= dense + 1e-12 and chk.min_clearance_m >= dense - 1e-3
 
     from smsrs_plan.model.cases import load_state

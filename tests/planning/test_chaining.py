@@ -1,13 +1,16 @@
 """Plans that chain: a plan.json (its end configuration), a PlanResult or joint arrays as start."""
 
 import json
+import re
 import warnings
 
 import numpy as np
 import pytest
 
 from smsrs_plan import PlanResult, cli, plan
+from smsrs_plan.model.cases import checked_pose
 from smsrs_plan.model.files import InputError
+from smsrs_plan.model.result import Result
 
 
 @pytest.fixture(scope="module")
@@ -180,9 +183,24 @@ def test_api_takes_joint_arrays_and_results():
     np.testing.assert_array_equal(back.q_start_rad, res.q_goal_rad)
     np.testing.assert_array_equal(back.trajectory.q_rad[-1], q_start)
     assert back.ik is None and back.check.success
-    # the base starts where the first plan left it
-    np.testing.assert_array_equal(back.free_floating.R_start, res.free_floating.R_final)
-    np.testing.assert_array_equal(back.free_floating.p_start_m, res.free_floating.p_final_m)
+    # the base starts where the first plan left it, checked by the rule of a plan.json's end
+    # pose (cases.checked_pose): its rotation projected onto SO(3), to rounding the same
+    ff = res.free_floating
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = ff.R_final, ff.p_final_m
+    np.testing.assert_array_equal(
+        back.free_floating.R_start, checked_pose(T, source="", where="")[0][:3, :3]
+    )
+    np.testing.assert_allclose(back.free_floating.R_start, ff.R_final, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(back.free_floating.p_start_m, ff.p_final_m)
+    # and refused by that rule: a rotation off by more than ORTHO_TOL, a position too far out
+    for field, value, words in (
+        ("R_final", 2 * ff.R_final, "free_floating.R_final: rotation block is not orthonormal"),
+        ("p_final_m", np.full(3, 1e4), "free_floating.p_final_m: translation is"),
+    ):
+        bad = PlanResult(res, free_floating=Result(ff, **{field: value}))
+        with pytest.raises(InputError, match=re.escape(f"start (PlanResult): {words}")):
+            quiet_plan(bad, q_start)
 
 
 def test_api_rejects_bad_arrays():

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from smsrs_plan import cli
-from smsrs_plan.model.kinematics import pair_clearances_m
+from smsrs_plan.model.kinematics import kinematics, pair_clearances_m
 from smsrs_plan.planning import options
-from smsrs_plan.planning.motion_check import check_path, check_timed, reported_pairs
+from smsrs_plan.planning.motion_check import check_path, check_timed
 from smsrs_plan.planning.pipeline import PlanningError, plan
 from smsrs_plan.planning.timing.nonstop import plan_nonstop_trajectory, waypoint_velocities
 from smsrs_plan.planning.timing.trajectory import plan_trajectory, sampled_state, segment
@@ -135,7 +135,7 @@ def test_timed_check_certifies_and_bounds_a_motion(chain):
     assert chk.success
     Q, _ = at(np.linspace(0, tr.duration, 3001))
     # the pairs the joints move relative to each other, as the path check reports them
-    dense = pair_clearances_m(chain, Q)[:, reported_pairs(chain)].min()
+    dense = pair_clearances_m(chain, Q)[:, kinematics(chain).counted_pairs].min()
     assert chk.clearance_lower_bound_m <= dense + 1e-12
     assert chk.min_clearance_m >= dense - 1e-12 or chk.min_clearance_m == pytest.approx(
         dense, abs=1e-3

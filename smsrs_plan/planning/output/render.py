@@ -73,17 +73,10 @@ HOLD_S = 0.5  # the last frame stays this long before the film loops
 
 
 def chain_order(chain: Chain) -> list[int]:
-    """Module indices from the outer end of side b, through the base, to the outer end of side a."""
-    b = sorted(
-        (i for i, m in enumerate(chain.modules) if m.side == "b"),
-        key=lambda i: -chain.modules[i].link,
-    )
-    a = sorted(
-        (i for i, m in enumerate(chain.modules) if m.side == "a"),
-        key=lambda i: chain.modules[i].link,
-    )
-    base = [i for i, m in enumerate(chain.modules) if m.side == "base"]
-    return b + base + a
+    """Module indices from the outer end of side b, through the base, to the outer end of side a
+    (modules on one frame in the chain file's order)."""
+    b = sorted(chain.modules_outward("b"), key=lambda i: -chain.modules[i].link)
+    return [*b, *chain.modules_outward("base"), *chain.modules_outward("a")]
 
 
 def _modules(chain: Chain) -> dict[str, Any]:
@@ -155,15 +148,14 @@ def joint_groups(chain: Chain, side: str) -> list[tuple[str, list[int]]]:
     """The joints of one side (joint-vector indices) grouped by the module they lead to: the
     joints after the previous module up to and including this module's row; joints beyond the
     last module of the side form a group of their own."""
-    offset = 0 if side == "a" else sum(not r.fixed for r in chain.rows_a)
-    rows = chain.rows_a if side == "a" else chain.rows_b
+    rows = chain.rows(side)
     ends = sorted((m.link, m.name) for m in chain.modules if m.side == side)
-    groups, k, prev = [], offset, 0
+    groups, before = [], chain.side_joints(side, 0)
     for link, name in ends + [(len(rows), f"beyond {ends[-1][1]}" if ends else f"side {side}")]:
-        n = sum(not r.fixed for r in rows[prev:link])
-        if n:
-            groups.append((name, list(range(k, k + n))))
-        k, prev = k + n, link
+        upto = chain.side_joints(side, link)
+        if len(upto) > len(before):
+            groups.append((name, list(upto[len(before) :])))
+        before = upto
     return groups
 
 
@@ -227,11 +219,10 @@ def closest_moving_pairs(chain: Chain, Q_rad: np.ndarray) -> tuple[np.ndarray, n
     motion; a chain without moving pairs falls back to all pairs."""
     import numpy as np
 
-    from ...model.kinematics import pair_clearances_m
-    from ..motion_check import reported_pairs
+    from ...model.kinematics import kinematics, pair_clearances_m
 
     C = np.atleast_2d(pair_clearances_m(chain, Q_rad))
-    pairs = reported_pairs(chain)
+    pairs = kinematics(chain).counted_pairs
     k = pairs[np.argmin(C[:, pairs], axis=1)]
     return k, C[np.arange(C.shape[0]), k]
 
