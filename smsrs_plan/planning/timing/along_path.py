@@ -93,11 +93,17 @@ from ruckig import Trajectory
 from ... import interrupts
 from ...model import bounds
 from ...model.chain import Chain
-from ...model.files import InputError
 from ...model.result import Result as _Result
 from ..motion_check import MotionCheck, check_timed
 from .joint_path import HarmonicPath, JointPath
-from .trajectory import SegmentError, TrajectoryResult, plan_trajectory, sample_times, segment
+from .trajectory import (
+    SegmentError,
+    TrajectoryResult,
+    plan_trajectory,
+    sample_grid,
+    segment,
+    trajectory_result,
+)
 
 __all__ = [
     "LIMIT_FRACTION",
@@ -712,19 +718,9 @@ def plan_along_path(
             cuts, boxes = _global_profile(b, lim)
     prof = SProfile(cuts)
     T = prof.duration_s
-    if T / dt_s + 2 > max_samples:
-        raise InputError(
-            "--dt",
-            None,
-            f"the motion lasts {T:.6g} s: sampled every {dt_s:g} s "
-            f"that is {T / dt_s + 1:.3g} samples, more than the "
-            f"maximum of {max_samples}; use a larger --dt (dt_s)",
-        )
-    t = sample_times(T, dt_s)
+    t = sample_grid(T, dt_s, max_samples)
     s, sd, sdd, sddd = prof(t)
-    Q, V, A, J = joint_state(path, s, sd, sdd, sddd)
-    Q[0], V[0], A[0] = q0, 0.0, 0.0
-    Q[-1], V[-1], A[-1], J[-1] = q1, 0.0, 0.0, 0.0
+    states = joint_state(path, s, sd, sdd, sddd)
     t_timed = time.perf_counter()
     timed: MotionCheck | None = None
     if check:
@@ -732,23 +728,22 @@ def plan_along_path(
             chain, _state_at(path, prof), T, dt_s=dt_s, clearance_margin_m=clearance_margin_m
         )
     t_end = time.perf_counter()
-    return TrajectoryResult(
+    return trajectory_result(
+        mode="along-path",
         t_s=t,
-        q_rad=Q,
-        qd_rad_s=V,
-        qdd_rad_s2=A,
-        qddd_rad_s3=J,
+        states=states,
+        waypoints_rad=np.vstack([q0, q1]),
+        dt_s=dt_s,
         duration_s=T,
         segment_durations_s=[T],
         segment_start_s=[0.0],
-        waypoints_rad=np.vstack([q0, q1]),
-        dt_s=float(dt_s),
         independent_min_durations_s=straight.independent_min_durations_s,
-        mode="along-path",
+        rest_to_rest_duration_s=straight.duration_s,
+        message=f"{T:.2f} s along the path, {len(cuts)} piece(s) of s ({used})"
+        + (f"; {note}" if note else ""),
+        timed_check=timed,
         method=used,
         method_note=note,
-        waypoint_velocities_rad_s=np.zeros((2, q0.size)),
-        rest_to_rest_duration_s=straight.duration_s,
         s=s,
         sd_1_s=sd,
         sdd_1_s2=sdd,
@@ -759,18 +754,11 @@ def plan_along_path(
         within_joint_limits=bool(
             np.all(b.q_min_rad >= chain.q_min_rad) and np.all(b.q_max_rad <= chain.q_max_rad)
         ),
-        timed_check=timed,
-        scale=0.0,
-        straight_segment=None,
-        candidates=[],
         timing_s={
             "total": t_end - t_start,
             "timing": t_timed - t_start,
             "timed_check": t_end - t_timed,
         },
-        success=True,
-        message=f"{T:.2f} s along the path, {len(cuts)} piece(s) of s ({used})"
-        + (f"; {note}" if note else ""),
     )
 
 

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from ruckig import Trajectory
 
+from ...model import bounds
 from ...model.chain import Chain
 from ..motion_check import MotionCheck, check_timed
 from .trajectory import (
@@ -42,10 +43,11 @@ from .trajectory import (
     TrajectoryResult,
     chain_limits,
     plan_trajectory,
-    sample_times,
+    sample_grid,
     sampled_jerk,
     sampled_state,
     segment,
+    trajectory_result,
 )
 
 __all__ = [
@@ -174,6 +176,7 @@ def plan_nonstop_trajectory(
     scales: tuple[float, ...] = SCALES,
     straight_scales: tuple[float, ...] = STRAIGHT_SCALES,
     clearance_margin_m: float = 0.0,
+    max_samples: int = bounds.MAX_SAMPLES,
 ) -> TrajectoryResult:
     """The shortest certified non-stop trajectory through ``waypoints_rad`` (see module docstring).
 
@@ -187,7 +190,7 @@ def plan_nonstop_trajectory(
     ``candidates`` (per candidate: scale, straight segment, duration, certified, why not).
     ``scales`` / ``straight_scales``: the two families' scales (module docstring).
     """
-    rest = plan_trajectory(waypoints_rad, chain, dt_s=dt_s)
+    rest = plan_trajectory(waypoints_rad, chain, dt_s=dt_s, max_samples=max_samples)
     W = rest.waypoints_rad
     if len(W) < 3:
         return rest
@@ -241,33 +244,26 @@ def plan_nonstop_trajectory(
     total, winner, V, trajs, durations, starts, check = best
     at = sampled_state(trajs, starts, durations)
     # the sample grid of plan_trajectory: period dt_s, the last sample at rest at or after the end
-    t = sample_times(total, dt_s)
+    t = sample_grid(total, dt_s, max_samples)
     Q, Vs, A = at(np.minimum(t, total))
     J = np.zeros_like(Q)
     J[t < total] = sampled_jerk(trajs, starts, t[t < total])
-    after = t >= total
-    Q[after], Vs[after], A[after] = W[-1], 0.0, 0.0
-    Q[0], Vs[0], A[0] = W[0], 0.0, 0.0
-    return TrajectoryResult(
+    return trajectory_result(
+        mode="nonstop",
         t_s=t,
-        q_rad=Q,
-        qd_rad_s=Vs,
-        qdd_rad_s2=A,
-        qddd_rad_s3=J,
+        states=(Q, Vs, A, J),
+        waypoints_rad=W,
+        dt_s=dt_s,
         duration_s=total,
         segment_durations_s=durations.tolist(),
         segment_start_s=starts.tolist(),
-        waypoints_rad=W,
-        dt_s=float(dt_s),
         independent_min_durations_s=[list(tr.independent_min_durations) for tr in trajs],
-        mode="nonstop",
+        rest_to_rest_duration_s=rest.duration_s,
+        message=f"{total:.2f} s, non-stop through {len(W) - 2} waypoint(s) (rest to rest: "
+        f"{rest.duration_s:.2f} s)",
         waypoint_velocities_rad_s=V,
         scale=float(winner["scale"]),
         straight_segment=winner["straight_segment"],
-        rest_to_rest_duration_s=rest.duration_s,
-        timed_check=check,
         candidates=candidates,
-        success=True,
-        message=f"{total:.2f} s, non-stop through {len(W) - 2} waypoint(s) (rest to rest: "
-        f"{rest.duration_s:.2f} s)",
+        timed_check=check,
     )

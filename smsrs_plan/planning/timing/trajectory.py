@@ -34,6 +34,9 @@ __all__ = [
     "Limits",
     "jerks_at",
     "sample_times",
+    "sample_grid",
+    "trajectory_result",
+    "MODES",
     "sampled_state",
     "sampled_jerk",
     "plan_trajectory",
@@ -41,7 +44,7 @@ __all__ = [
 
 
 class TrajectoryResult(_result.Result):
-    """A sampled joint trajectory through waypoints.
+    """A sampled joint trajectory through waypoints, made by :func:`trajectory_result`.
 
     - ``t_s`` (N,): sample times, seconds: ``k·dt`` for k = 0 .. ⌈duration / dt⌉, a regular
       grid (rounded to 1e-12 s so that 0.3 is 0.3); the last sample is the first at or after the
@@ -54,14 +57,93 @@ class TrajectoryResult(_result.Result):
     - ``independent_min_durations_s`` (per segment, per joint): the time-optimal duration of each
       joint alone, as ruckig reports it (the segment lasts as long as the slowest joint needs)
     - ``mode``: ``rest-to-rest`` (the chain stops at every waypoint: the path is exactly the
-      piecewise straight one) or ``nonstop`` (:mod:`~smsrs_plan.planning.timing.nonstop`);
+      piecewise straight one), ``nonstop`` (:mod:`~smsrs_plan.planning.timing.nonstop`) or
+      ``along-path`` (a smooth path timed along itself,
+      :mod:`~smsrs_plan.planning.timing.along_path`, which adds its own fields);
       ``waypoint_velocities_rad_s`` (K, n_joints); ``rest_to_rest_duration_s`` (the
       rest-to-rest trajectory through the same waypoints); ``scale``, ``straight_segment``,
-      ``candidates`` (the non-stop choice; 0, None, [] from rest to rest); ``timed_check``
-      (the MotionCheck of a non-stop motion; None from rest to rest, whose motion is the
-      polyline the path's check certified)
+      ``candidates`` (the non-stop choice; 0, None, [] otherwise); ``timed_check`` (the
+      MotionCheck of a timed motion, non-stop or along a path; None from rest to rest, whose
+      motion is the polyline the path's check certified)
     - ``success`` (always: a trajectory that cannot be made raises) and ``message``
     """
+
+
+MODES = ("rest-to-rest", "nonstop", "along-path")
+
+
+def sample_grid(
+    duration_s: float, dt_s: float, max_samples: int = bounds.MAX_SAMPLES
+) -> np.ndarray:
+    """The sample times of a motion of ``duration_s`` (:func:`sample_times`); InputError
+    (source ``--dt``) before any sample is made when it would need more than ``max_samples``."""
+    if duration_s / dt_s + 2 > max_samples:
+        raise InputError(
+            "--dt",
+            None,
+            f"the motion lasts {duration_s:.6g} s: sampled every {dt_s:g} s "
+            f"that is {duration_s / dt_s + 1:.3g} samples, more than the "
+            f"maximum of {max_samples}; use a larger --dt (dt_s)",
+        )
+    return sample_times(duration_s, dt_s)
+
+
+def trajectory_result(
+    *,
+    mode: str,
+    t_s: np.ndarray,
+    states: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    waypoints_rad: np.ndarray,
+    dt_s: float,
+    duration_s: float,
+    segment_durations_s: list[float],
+    segment_start_s: list[float],
+    independent_min_durations_s: list,
+    rest_to_rest_duration_s: float,
+    message: str,
+    waypoint_velocities_rad_s: np.ndarray | None = None,
+    scale: float = 0.0,
+    straight_segment: int | None = None,
+    candidates: list | None = None,
+    timed_check=None,
+    **extra,
+) -> TrajectoryResult:
+    """The one constructor of a :class:`TrajectoryResult`: the samples ``states`` = (q, q̇, q̈,
+    q⃛) at ``t_s`` (the grid of :func:`sample_grid`), at rest at both ends exactly (the first
+    sample is the first waypoint with zero velocity and acceleration, the last the last waypoint
+    with zero velocity, acceleration and jerk: the arrays are set in place), and the fields of
+    the class docstring (``waypoint_velocities_rad_s`` default zeros); ``extra``: a mode's own."""
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {', '.join(MODES)}, not {mode!r}")
+    W = np.atleast_2d(np.asarray(waypoints_rad, float))
+    Q, V, A, J = states
+    Q[0], V[0], A[0] = W[0], 0.0, 0.0
+    Q[-1], V[-1], A[-1], J[-1] = W[-1], 0.0, 0.0, 0.0
+    return TrajectoryResult(
+        t_s=t_s,
+        q_rad=Q,
+        qd_rad_s=V,
+        qdd_rad_s2=A,
+        qddd_rad_s3=J,
+        duration_s=duration_s,
+        segment_durations_s=segment_durations_s,
+        segment_start_s=segment_start_s,
+        waypoints_rad=W,
+        dt_s=float(dt_s),
+        independent_min_durations_s=independent_min_durations_s,
+        mode=mode,
+        waypoint_velocities_rad_s=(
+            np.zeros_like(W) if waypoint_velocities_rad_s is None else waypoint_velocities_rad_s
+        ),
+        rest_to_rest_duration_s=rest_to_rest_duration_s,
+        scale=scale,
+        straight_segment=straight_segment,
+        candidates=[] if candidates is None else candidates,
+        timed_check=timed_check,
+        **extra,
+        success=True,
+        message=message,
+    )
 
 
 class SegmentError(RuntimeError):
@@ -289,15 +371,7 @@ def plan_trajectory(
     durations = np.array([tr.duration for tr in trajs])
     starts = np.r_[0.0, np.cumsum(durations)[:-1]] if trajs else np.zeros(0)
     total = float(durations.sum())
-    if total / dt_s + 2 > max_samples:
-        raise InputError(
-            "--dt",
-            None,
-            f"the motion lasts {total:.6g} s: sampled every {dt_s:g} s "
-            f"that is {total / dt_s + 1:.3g} samples, more than the "
-            f"maximum of {max_samples}; use a larger --dt (dt_s)",
-        )
-    t = sample_times(total, dt_s)
+    t = sample_grid(total, dt_s, max_samples)
     n = W.shape[1]
     Q, V, A, J = (np.zeros((t.size, n)) for _ in range(4))
     Q[:] = W[-1] if trajs else W[0]  # before any motion, or at rest after the end
@@ -305,27 +379,16 @@ def plan_trajectory(
         moving = t < total
         Q[moving], V[moving], A[moving] = sampled_state(trajs, starts, durations)(t[moving])
         J[moving] = sampled_jerk(trajs, starts, t[moving])
-    Q[0], V[0], A[0] = W[0], 0.0, 0.0
-    Q[-1], V[-1], A[-1], J[-1] = W[-1], 0.0, 0.0, 0.0
-    return TrajectoryResult(
+    return trajectory_result(
+        mode="rest-to-rest",
         t_s=t,
-        q_rad=Q,
-        qd_rad_s=V,
-        qdd_rad_s2=A,
-        qddd_rad_s3=J,
+        states=(Q, V, A, J),
+        waypoints_rad=W,
+        dt_s=dt_s,
         duration_s=total,
         segment_durations_s=durations.tolist(),
         segment_start_s=starts.tolist(),
-        waypoints_rad=W,
-        dt_s=float(dt_s),
         independent_min_durations_s=[list(tr.independent_min_durations) for tr in trajs],
-        mode="rest-to-rest",
-        waypoint_velocities_rad_s=np.zeros_like(W),
         rest_to_rest_duration_s=total,
-        scale=0.0,
-        straight_segment=None,
-        candidates=[],
-        timed_check=None,
-        success=True,
         message=f"{total:.2f} s, rest to rest through {max(len(W) - 2, 0)} waypoint(s)",
     )
