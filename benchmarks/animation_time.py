@@ -31,7 +31,7 @@ from smsrs_plan import plan  # noqa: E402
 from smsrs_plan.planning.output.figures import configuration_figure, png_bytes, trajectory_figure  # noqa: E402
 from smsrs_plan.planning.output.files import plan_document, trajectory_csv  # noqa: E402
 from smsrs_plan.planning.output.film import film  # noqa: E402
-from smsrs_plan.planning.output.render import (  # noqa: E402
+from smsrs_plan.planning.output.scenes import (  # noqa: E402
     configuration_scene,
     film_scene,
     trajectory_scene,

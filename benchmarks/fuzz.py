@@ -741,7 +741,7 @@ def run(spec: dict, k: int, work: Path, env: dict, default_timeout: float, liste
     }
 
 
-# progress lines a run may print before its one error line (smsrs_plan/progress.py, render.py)
+# progress lines a run may print before its one error line (smsrs_plan/progress.py, planning/output/drawers.py)
 PROGRESS = re.compile(r"smsrs-plan: (.*( \.\.\.|: done in [0-9.]+ s)|\[\d+/\d+\] .*)$")
 INTERRUPTED = "smsrs-plan: interrupted"
 SETTLED_S = 1.0  # a run that exits 0/1 this soon after the signal had finished its work

@@ -11,7 +11,7 @@ bytecode in one temporary folder filled by a warm-up round, so no measured run c
 
 The command runs through a small driver (`python -c ...`, then `smsrs_plan.cli.main`) that
 wraps, as their modules are imported, `pipeline.plan` (its `timing_s`: IK with the nearest
-solution, path, trajectory), `pipeline.free_floating_report`, `render.render_files`,
+solution, path, trajectory), `pipeline.free_floating_report`, `drawers.render_files`,
 `outputs.write_plan`, and the drawing of each file (the figures' and the film's functions where
 they are drawn in the command's process; where the drawer processes draw them, their own times,
 from the debug lines the drawers' answers give). The table gives medians (s) of:
@@ -105,7 +105,9 @@ def patch_animation(m):
 
 PATCH = {
     "smsrs_plan.planning.pipeline": patch_pipeline,
-    "smsrs_plan.planning.output.render": patch_render,
+    "smsrs_plan.planning.output.render": patch_render,  # before the drawers had their module
+    "smsrs_plan.planning.output.drawers": patch_render,
+    "smsrs_plan.planning.output.scenes": patch_animation,
     "smsrs_plan.planning.output.files": patch_outputs,
     "smsrs_plan.planning.output.figures": patch_figures,
     "smsrs_plan.planning.output.film": patch_animation,

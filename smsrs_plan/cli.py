@@ -129,7 +129,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from .planning.output.render import start_drawers
+    from .planning.output.drawers import start_drawers
 
     start_drawers(animation=args.animation)  # they import matplotlib while this plans
     from .planning.output.files import check_plan_dir, write_plan
@@ -691,9 +691,9 @@ def _say(stream: TextIO | None, text: str) -> None:
 
 def _start_drawers_early(argv: list[str]) -> None:
     """``plan``: start the drawing processes before this process imports anything else (they
-    import matplotlib while it plans; planning/render.py). Idempotent: ``_plan`` asks again."""
+    import matplotlib while it plans; planning/output/drawers.py). Idempotent: ``_plan`` asks again."""
     if argv[:1] == ["plan"] and not {"-h", "--help"} & set(argv):
-        from .planning.output.render import start_drawers
+        from .planning.output.drawers import start_drawers
 
         start_drawers(animation="--no-animation" not in argv)
 

@@ -295,7 +295,8 @@ def free_floating_motion(
     T0 = _start_pose(ends.start)
     R0, p0 = T0[:3, :3], T0[:3, 3]
     report = free_floating_report(chain, timed.trajectory, R0=R0, p0_m=p0)
-    report.update(R_start=R0, p_start_m=p0, R_goal=None, goal_matches=None, attitude_path=None,
+    report.update(R_start=R0, p_start_m=p0, R_goal=None, goal_matches=None,
+                  goal_attitude_error_deg=None, goal_tolerance_deg=None, attitude_path=None,
                   free_reference=None)  # fmt: skip
     free = FreeFloatingMotion(path.waypoints_rad, timed.trajectory, timed.check, path.check,
                               report, time.perf_counter() - t0, 0.0)  # fmt: skip
@@ -340,6 +341,7 @@ def free_floating_motion(
             f"{ap.attitude_error_deg:.2g} deg from it){hint}"
         )
     report.update(R_start=R0, p_start_m=p0, R_goal=R_goal, goal_matches=matches,
+                  goal_attitude_error_deg=err, goal_tolerance_deg=ATTITUDE_TOL_DEG,
                   attitude_path=ap, free_reference=free_ref)  # fmt: skip
     ends_only = np.vstack([conf.q_start_rad, conf.q_goal_rad])  # a smooth path has no corners
     return FreeFloatingMotion(ends_only, traj, traj.timed_check, ap.check, report, free.seconds,

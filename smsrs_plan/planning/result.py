@@ -45,21 +45,22 @@ class PlanResult(Result):
       waypoints were needed); ``direct_check``: its MotionCheck; ``path``: the DetourResult or
       PathResult when it was not (``options.path_method`` says which)
     - ``waypoints_rad`` (K, n_joints); ``trajectory``: TrajectoryResult (samples, duration;
-      ``trajectory.mode``: ``nonstop`` or ``rest-to-rest``)
-    - ``check``: MotionCheck of the whole motion as executed (the timed motion for a non-stop
-      trajectory, else the piecewise straight path; its clearance is that of the pairs that move
-      relative to each other, ``kinematics(chain).moving``, and its closest pair);
+      ``trajectory.mode``: ``rest-to-rest``, ``nonstop`` or, with keep/target, ``along-path``)
+    - ``check``: MotionCheck of the whole motion as executed (the timed motion of a non-stop
+      or along-path trajectory, else the piecewise straight path; its clearance is that of the
+      pairs that count, ``kinematics(chain).counted_pairs``, and its closest pair);
       ``path_check``: that of the piecewise straight path through the waypoints;
       ``sample_clearance_m``: smallest pair clearance at each trajectory sample (m);
-      ``sample_clearance_varying_m``: the same over the pairs whose distance the joints can
-      change (neighbours keep theirs)
+      ``sample_clearance_varying_m``: the same over the pairs that count
     - ``joint_motion_rad`` = q_goal − q_start; ``chain``; ``timing_s`` (ik, path, trajectory,
       attitude, total)
     - ``free_floating``: the base's motion in Σ_I along the trajectory
       (:func:`~smsrs_plan.planning.attitude.physics.free_floating_report`), with
       ``R_start``/``p_start_m`` (the start's base pose: a state's ``base_T_inertial_m``, where an
-      earlier plan left the base, else the identity), ``R_goal`` and ``goal_matches``
-      (keep/target), ``attitude_path`` (keep/target: the AttitudePathResult) and
+      earlier plan left the base, else the identity), ``R_goal``, ``goal_matches``,
+      ``goal_attitude_error_deg`` (where the executed motion ends from it) and
+      ``goal_tolerance_deg`` (keep/target; None for free), ``attitude_path`` (keep/target: the
+      AttitudePathResult) and
       ``free_reference`` (keep/target: duration, joint path length and base attitude change of
       the free motion, for comparison)
     """

@@ -9,7 +9,7 @@ from PIL import Image
 
 from smsrs_plan.model.kinematics import module_poses, pair_clearances_m
 from smsrs_plan.planning.output.film import SIZE_PX
-from smsrs_plan.planning.output.render import (
+from smsrs_plan.planning.output.scenes import (
     FPS,
     animation_file,
     closest_moving_pairs,
@@ -108,7 +108,7 @@ def test_frames_are_made_again_only_where_something_moves(short_plan):
     """Each GIF frame is the static background with the boxes around what moves drawn again:
     pixel for pixel the whole frame drawn and put in the film's colours."""
     from smsrs_plan.planning.output import film as animation
-    from smsrs_plan.planning.output.render import film_scene
+    from smsrs_plan.planning.output.scenes import film_scene
 
     scene = film_scene(short_plan, max_frames=12)
     film = animation._Film(scene)

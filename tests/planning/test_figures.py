@@ -12,7 +12,7 @@ from matplotlib.colors import to_rgb
 from smsrs_plan import plan
 from smsrs_plan.planning.output import figures
 from smsrs_plan.planning.output.figures import CONFIGURATION_SIZE_PX, TRAJECTORY_SIZE_PX, png_bytes
-from smsrs_plan.planning.output.render import configuration_scene, trajectory_scene
+from smsrs_plan.planning.output.scenes import configuration_scene, trajectory_scene
 
 
 def configuration_figure(res):
@@ -137,7 +137,7 @@ def test_a_prepared_layout_draws_the_same_picture(side_a_only, which):
     or drawn once): the same PNG as a new figure's."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    from smsrs_plan.planning.output import render
+    from smsrs_plan.planning.output import drawers
 
     scene = (configuration_scene if which == "configuration" else trajectory_scene)(side_a_only)
     draw = getattr(figures, f"{which}_figure")
@@ -145,4 +145,4 @@ def test_a_prepared_layout_draws_the_same_picture(side_a_only, which):
     FigureCanvasAgg(drawn_once).draw()
     expected = png_bytes(draw(scene))
     assert png_bytes(draw(scene, layout=drawn_once)) == expected
-    assert png_bytes(draw(scene, layout=render._prepare(which))) == expected
+    assert png_bytes(draw(scene, layout=drawers._prepare(which))) == expected

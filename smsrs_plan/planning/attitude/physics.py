@@ -23,13 +23,11 @@ Radians, metres, seconds, kg; degrees only in the report fields that say so.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ...model.bounds import check_q
 from ...model.chain import Chain, as_chain
-from ...model.dynamics import dynamics, mass_properties, momentum_maps
+from ...model.dynamics import mass_properties, momentum_maps
 from ...model.files import InputError
 from ...model.kinematics import module_poses
 from ...model.result import Result
@@ -174,7 +172,8 @@ def free_floating_report(
     ``hold_momentum_N_m_s`` (N,): |H(q) q̇|, the angular momentum the modules would carry with
     the base held still in attitude (what the attitude control would absorb), and
     ``integration_error_deg``: the estimated error of the final attitude (see the module
-    docstring), with ``R_final``, ``p_final_m``.
+    docstring), with ``R_final``, ``p_final_m``; ``mass_properties`` (per module, as the physics
+    used them: :func:`~smsrs_plan.model.dynamics.mass_properties`) and ``total_mass_kg``.
     """
     Q, V = np.asarray(trajectory.q_rad, float), np.asarray(trajectory.qd_rad_s, float)
     t = np.asarray(trajectory.t_s, float)
@@ -199,6 +198,8 @@ def free_floating_report(
         integration_error_deg=float(err),
         R_final=poses.R[-1],
         p_final_m=poses.p_m[-1],
+        mass_properties=mass_properties(chain),
+        total_mass_kg=chain.total_mass_kg,
     )
 
 
@@ -251,47 +252,3 @@ def target_attitude(chain: Chain, case, q_goal_rad: np.ndarray) -> tuple[np.ndar
         )
     D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
     return U @ D @ Vt, what
-
-
-def free_floating_document(
-    chain: Chain,
-    report,
-    *,
-    mode: str,
-    goal_what: str | None,
-    R_goal: np.ndarray | None,
-    path_geometry: str,
-) -> dict:
-    """The ``free_floating`` object of plan.json (degrees, metres, seconds, SI)."""
-    poses = report.poses
-    R0, Rf = poses.R[0], report.R_final
-    doc = {
-        "base_attitude": mode,
-        "mass_properties": mass_properties(chain),
-        "total_mass_kg": float(dynamics(chain).total_mass_kg),
-        "base_rotation_start": R0.tolist(),
-        "base_position_start_m": poses.p_m[0].tolist(),
-        "base_rotation_final": Rf.tolist(),
-        "base_quaternion_final_wxyz": poses.quaternion_wxyz[-1].tolist(),
-        "base_attitude_change_deg": rotation_angle_deg(R0.T @ Rf),
-        "base_position_final_m": report.p_final_m.tolist(),
-        "com_drift_m": poses.com_drift_m,
-        "peak_base_rate_deg_s": math.degrees(float(report.base_rate_rad_s.max())),
-        "hold_momentum_peak_N_m_s": float(report.hold_momentum_N_m_s.max()),
-        "integration": {
-            "samples": int(len(poses.R)),
-            "method": "midpoint exponential map, 4 steps per sample interval along the cubic Hermite curve through the trajectory samples (q, qd)",
-            "final_attitude_error_estimate_deg": report.integration_error_deg,
-        },
-        "path_geometry": path_geometry,
-        "frames": "rotations map base-frame components to the inertial frame; positions in the "
-        "inertial frame, metres",
-    }
-    if R_goal is not None:
-        doc["goal_attitude"] = {
-            "rotation": np.asarray(R_goal).tolist(),
-            "matches": goal_what,
-            "final_error_deg": rotation_angle_deg(np.asarray(R_goal).T @ Rf),
-            "tolerance_deg": ATTITUDE_TOL_DEG,
-        }
-    return doc

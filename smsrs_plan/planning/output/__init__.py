@@ -3,8 +3,8 @@
 - :mod:`.files`: plan.json and trajectory.csv; :func:`~.files.write_plan`, the whole folder,
   all or nothing;
 - :mod:`.report`: :func:`~.report.describe_plan`, the text report;
-- :mod:`.render`: the pictures' scenes (plain data from the PlanResult) and the drawer
-  processes that draw them (started before the plan is computed);
+- :mod:`.scenes`: what each picture shows, plain data from the PlanResult;
+- :mod:`.drawers`: the processes that draw the scenes (started before the plan is computed);
 - :mod:`.figures`: configuration.png and trajectory.png; :mod:`.film`: the film.
 """
 

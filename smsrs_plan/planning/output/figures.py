@@ -1,6 +1,6 @@
 """The plan's pictures: configuration.png (start and goal in 3D) and trajectory.png (angles, clearance).
 
-Drawn from a *scene* (:mod:`smsrs_plan.planning.output.render`: plain arrays and strings computed from
+Drawn from a *scene* (:mod:`smsrs_plan.planning.output.scenes`: plain arrays and strings computed from
 the plan), so this module needs no solver: numpy and matplotlib's object API with the Agg
 canvas (no pyplot, no display, no global backend change). Poses are drawn in the inertial frame
 Σ_I (the base where the free-floating motion puts it, :mod:`smsrs_plan.planning.attitude.physics`),
@@ -220,7 +220,7 @@ def configuration_figure(scene: Result, *, layout: Figure | None = None) -> Figu
     the chain as a line; a pose or attitude task's targets as dashed frames (x red, y green,
     z blue) next to the achieved frames, a position task's target positions as crosses.
 
-    ``scene``: :func:`smsrs_plan.planning.output.render.configuration_scene` of the plan; ``layout``:
+    ``scene``: :func:`smsrs_plan.planning.output.scenes.configuration_scene` of the plan; ``layout``:
     an unused :func:`configuration_layout` to fill (default: a new one)."""
     T_start, T_goal = scene.T_start, scene.T_goal
     targets, position_only = scene.targets, scene.position_only
@@ -356,7 +356,7 @@ def trajectory_figure(scene: Result, *, layout: Figure | None = None) -> Figure:
     move is drawn on a fixed ±1 deg span and says so (else the axis would autoscale to 1e-10 deg
     of rounding noise).
 
-    ``scene``: :func:`smsrs_plan.planning.output.render.trajectory_scene` of the plan; ``layout``: an
+    ``scene``: :func:`smsrs_plan.planning.output.scenes.trajectory_scene` of the plan; ``layout``: an
     unused :func:`trajectory_layout` to fill (default: a new one)."""
     tr = scene
     fig = trajectory_layout() if layout is None else layout

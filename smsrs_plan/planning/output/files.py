@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from ...model.result import Result
+from ...model.rotations import rotation_angle_deg
 from ...writing import check_output_dir, name_as_file_part, write_folder
-from ..attitude.physics import free_floating_document
 from ..result import PlanResult
 
 __all__ = [
@@ -207,30 +207,57 @@ def check_plan_dir(out_dir: str | os.PathLike) -> Path:
     return check_output_dir(out_dir, replaceable=PLAN_FILES + _FILMS)
 
 
-def _free_floating(res: PlanResult) -> dict:
-    ff = res.free_floating
+def _path_geometry(res: PlanResult) -> str:
+    """What path the base's motion was integrated along (plan.json's ``path_geometry``)."""
     if res.options.base_attitude != "free":
-        geometry = (
+        return (
             "the smooth base-attitude path (a quintic B-spline, attitude_path."
             "control_points_q_deg) timed along itself, integrated along the trajectory's samples"
         )
-    elif res.trajectory.mode == "nonstop":
-        geometry = (
+    if res.trajectory.mode == "nonstop":
+        return (
             "the trajectory as generated: a non-stop timed motion through the waypoints (it "
             "leaves the straight segments between them), integrated along its samples"
         )
-    else:
-        geometry = (
-            "the trajectory as generated (rest-to-rest straight segments between the waypoints)"
-        )
-    doc = free_floating_document(
-        res.chain,
-        ff,
-        mode=res.options.base_attitude,
-        goal_what=ff.goal_matches,
-        R_goal=ff.R_goal,
-        path_geometry=geometry,
-    )
+    return "the trajectory as generated (rest-to-rest straight segments between the waypoints)"
+
+
+def _free_floating(res: PlanResult) -> dict:
+    """The ``free_floating`` object of plan.json (degrees, metres, seconds, SI): the plan's
+    free-floating report (:func:`~smsrs_plan.planning.attitude.physics.free_floating_report`
+    and what the plan added to it), serialised."""
+    ff = res.free_floating
+    poses = ff.poses
+    R0, Rf = poses.R[0], ff.R_final
+    doc = {
+        "base_attitude": res.options.base_attitude,
+        "mass_properties": ff.mass_properties,
+        "total_mass_kg": ff.total_mass_kg,
+        "base_rotation_start": R0.tolist(),
+        "base_position_start_m": poses.p_m[0].tolist(),
+        "base_rotation_final": Rf.tolist(),
+        "base_quaternion_final_wxyz": poses.quaternion_wxyz[-1].tolist(),
+        "base_attitude_change_deg": rotation_angle_deg(R0.T @ Rf),
+        "base_position_final_m": ff.p_final_m.tolist(),
+        "com_drift_m": poses.com_drift_m,
+        "peak_base_rate_deg_s": math.degrees(float(ff.base_rate_rad_s.max())),
+        "hold_momentum_peak_N_m_s": float(ff.hold_momentum_N_m_s.max()),
+        "integration": {
+            "samples": int(len(poses.R)),
+            "method": "midpoint exponential map, 4 steps per sample interval along the cubic Hermite curve through the trajectory samples (q, qd)",
+            "final_attitude_error_estimate_deg": ff.integration_error_deg,
+        },
+        "path_geometry": _path_geometry(res),
+        "frames": "rotations map base-frame components to the inertial frame; positions in the "
+        "inertial frame, metres",
+    }
+    if ff.R_goal is not None:
+        doc["goal_attitude"] = {
+            "rotation": np.asarray(ff.R_goal).tolist(),
+            "matches": ff.goal_matches,
+            "final_error_deg": ff.goal_attitude_error_deg,
+            "tolerance_deg": ff.goal_tolerance_deg,
+        }
     doc["path_joint_motion_deg"] = float(
         np.degrees(np.abs(np.diff(res.waypoints_rad, axis=0)).sum())
     )
@@ -277,7 +304,7 @@ def write_plan(
     trajectory.png, the film (``animation``: animation.gif, or animation.mp4 with ffmpeg) and
     plan.json, all or nothing (:func:`write_plan_files`). ``out_dir`` None:
     :func:`default_plan_dir`. OutputError when the folder cannot receive them."""
-    from .render import start_rendering
+    from .drawers import start_rendering
 
     out = default_plan_dir(res) if out_dir is None else Path(out_dir)
     check_plan_dir(out)

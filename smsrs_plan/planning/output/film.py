@@ -4,7 +4,7 @@ The 3D chain moves along the trajectory's samples: modules as cubes with their a
 grey, side a blue, side b orange), the chain as a line through the module centres, and the
 closest pair of modules that move relative to each other joined by a red line. The corner says
 the time, the clearance, the pair and how far the base has turned. The film is drawn in the
-inertial frame Σ_I (the module poses of the scene, :func:`smsrs_plan.planning.output.render.film_scene`:
+inertial frame Σ_I (the module poses of the scene, :func:`smsrs_plan.planning.output.scenes.film_scene`:
 the frames of Σ_b carried by the base's free-floating pose), so the satellite turns and drifts
 on screen as it does in orbit. The axes are fixed over the whole motion (equal scale on x, y, z,
 metres): the inertial axes at the origin, and the base frame's axes moving with the base.
@@ -440,7 +440,7 @@ def _mp4(film: _Film, frames: list[int], fps: int) -> bytes:
 
 def film(scene: Result, *, prefer_mp4: bool = True) -> tuple[str, bytes]:
     """``(file name, content)`` of the film of ``scene``
-    (:func:`smsrs_plan.planning.output.render.film_scene`): ``animation.mp4`` with ffmpeg (and
+    (:func:`smsrs_plan.planning.output.scenes.film_scene`): ``animation.mp4`` with ffmpeg (and
     ``prefer_mp4``), else ``animation.gif``."""
     drawing = _Film(scene)
     if prefer_mp4 and mpl_animation.writers.is_available("ffmpeg"):

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from ..attitude.physics import ATTITUDE_TOL_DEG, rotation_angle_deg
+from ...model.rotations import rotation_angle_deg
 from ..result import PlanResult
 
 __all__ = ["describe_plan"]
@@ -110,11 +110,11 @@ def _describe_free_floating(res: PlanResult) -> list[str]:
         f"takes up to {ff.hold_momentum_N_m_s.max():.2f} N m s"
     ]
     if ff.R_goal is not None:
-        err = rotation_angle_deg(ff.R_goal.T @ Rf)
         fr = ff.free_reference
         lines.append(
-            f"  goal attitude ({ff.goal_matches}): reached within {err:.2g} deg "
-            f"(tolerance {ATTITUDE_TOL_DEG:g} deg; the free motion would end "
+            f"  goal attitude ({ff.goal_matches}): reached within "
+            f"{ff.goal_attitude_error_deg:.2g} deg (tolerance {ff.goal_tolerance_deg:g} deg; the "
+            "free motion would end "
             f"{fr['goal_attitude_error_deg']:.2f} deg from it)"
         )
         ap = ff.attitude_path

@@ -1,27 +1,22 @@
-"""The pictures of a plan, rendered to bytes: configuration.png, trajectory.png and the film.
+"""The drawers: the processes that draw a plan's pictures from their scenes (:mod:`.scenes`).
 
-:func:`render_files` is the one place that turns a :class:`~smsrs_plan.planning.pipeline.PlanResult`
+:func:`render_files` is the one place that turns a :class:`~smsrs_plan.planning.result.PlanResult`
 into the picture files of its folder; :func:`~smsrs_plan.planning.output.files.write_plan` adds
 trajectory.csv and plan.json and puts the whole folder in place.
 
-Two steps. The *scenes* (:func:`configuration_scene`, :func:`trajectory_scene`,
-:func:`film_scene`) are what each picture shows, as plain arrays and strings computed here from
-the plan with its own model (module poses in the inertial frame Σ_I, samples, the closest pairs,
-titles). The *drawing* (:mod:`.figures`, :mod:`.animation`) needs only numpy, matplotlib and
-Pillow, no solver. So the drawing can run in helper processes, the *drawers*: started early
-(:func:`start_drawers`, which the command line calls before it plans), one process imports
-matplotlib while this one plans and forks the second, each prepares the figure layouts it will
-fill, and the figures and the film are then drawn at the same time on separate cores (jobs and
-answers: pickled messages on pipes). Without drawers (the API's default, one core, or
-``SMSRS_PLAN_DRAWERS=0``) the same functions draw in this process; the bytes are the same
-either way.
+The drawing (:mod:`.figures`, :mod:`.film`) needs only numpy, matplotlib and Pillow, no
+solver, so it can run in helper processes, the *drawers*: started early (:func:`start_drawers`,
+which the command line calls before it plans), one process imports matplotlib while this one
+plans and forks the second, each prepares the figure layouts it will fill, and the figures and
+the film are then drawn at the same time on separate cores (jobs and answers: pickled messages
+on pipes). Without drawers (the API's default, one core, or ``SMSRS_PLAN_DRAWERS=0``) the same
+functions draw in this process; the bytes are the same either way.
 """
 
 from __future__ import annotations
 
 import atexit
 import logging
-import math
 import os
 import pickle
 import queue
@@ -38,10 +33,7 @@ from typing import TYPE_CHECKING, Any
 from ...model.result import Result
 from ...progress import progress
 
-if TYPE_CHECKING:  # numpy too: this module is imported before the drawers start (no numpy yet)
-    import numpy as np
-
-    from ...model.chain import Chain
+if TYPE_CHECKING:  # this module is imported before the drawers start: no numpy yet
     from ..result import PlanResult
 
 __all__ = [
@@ -50,227 +42,9 @@ __all__ = [
     "Rendering",
     "start_drawers",
     "stop_drawers",
-    "configuration_scene",
-    "trajectory_scene",
-    "film_scene",
-    "frame_samples",
-    "closest_moving_pairs",
-    "inertial_poses",
-    "animation_file",
-    "FPS",
-    "MAX_FRAMES",
-    "HOLD_S",
 ]
 
 log = logging.getLogger("smsrs_plan")
-
-FPS = 10
-MAX_FRAMES = 120
-HOLD_S = 0.5  # the last frame stays this long before the film loops
-
-
-# --- the scenes: what each picture shows, from the plan ------------------------------------------
-
-
-def chain_order(chain: Chain) -> list[int]:
-    """Module indices from the outer end of side b, through the base, to the outer end of side a
-    (modules on one frame in the chain file's order)."""
-    b = sorted(chain.modules_outward("b"), key=lambda i: -chain.modules[i].link)
-    return [*b, *chain.modules_outward("base"), *chain.modules_outward("a")]
-
-
-def _modules(chain: Chain) -> dict[str, Any]:
-    """The modules as the drawings see them: names, sides, cube edges (m), chain order."""
-    return {
-        "names": list(chain.module_names),
-        "sides": [m.side for m in chain.modules],
-        "edges_m": [2 * m.radius_m / math.sqrt(3) for m in chain.modules],
-        "order": chain_order(chain),
-    }
-
-
-def _pose(R: np.ndarray, p_m: np.ndarray) -> np.ndarray:
-    """The 4x4 pose of rotation ``R`` and translation ``p_m``."""
-    import numpy as np
-
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = R, p_m
-    return T
-
-
-def _targets_placed(res: PlanResult, T_goal: np.ndarray) -> dict[str, np.ndarray]:
-    """Target poses placed in Σ_I: the innermost task module's target on its achieved pose.
-
-    Only relative poses count (the satellite floats free), so the targets are drawn as the
-    task sees them: relative to the first task module along the chain. An attitude task asks
-    nothing of the positions: its target frames are drawn at the achieved module centres.
-    """
-    import numpy as np
-
-    case = res.goal.case
-    chain = res.chain
-    targets = {t.module: t.T_inertial for t in case.targets}
-    anchor = min(targets, key=lambda n: chain.chain_order(chain.module(n)))
-    T_anchor = T_goal[chain.module_index(anchor)] @ np.linalg.inv(targets[anchor])
-    placed = {name: T_anchor @ T for name, T in targets.items()}
-    if case.error == "attitude":
-        for name, T in placed.items():
-            T[:3, 3] = T_goal[chain.module_index(name)][:3, 3]
-    return placed
-
-
-def configuration_scene(res: PlanResult) -> Result:
-    """What configuration.png shows: the modules, their poses in Σ_I at the start
-    (``T_start``) and the goal (``T_goal``), (modules, 4, 4), m; the goal case's ``targets``
-    (name → 4x4 in Σ_I), ``position_only``, the titles."""
-    import numpy as np
-
-    from ...model.kinematics import module_poses
-
-    chain, ff = res.chain, res.free_floating
-    T_start = _pose(ff.R_start, ff.p_start_m) @ module_poses(chain, res.q_start_rad)
-    T_goal = _pose(ff.R_final, ff.p_final_m) @ module_poses(chain, res.q_goal_rad)
-    is_case = res.goal.kind == "case"
-    return Result(
-        **_modules(chain),
-        T_start=T_start,
-        T_goal=T_goal,
-        targets=_targets_placed(res, T_goal) if is_case else {},
-        position_only=is_case and res.goal.case.error == "position",
-        start_title=f"start: {res.start.name} ({res.start.kind})",
-        goal_title=f"goal: {res.goal.name} ({'IK, ' + res.options.ik_select if res.ik else 'state'})",
-        title=f"{res.start.name} -> {res.goal.name}: total joint motion "
-        f"{np.degrees(np.abs(res.joint_motion_rad)).sum():.1f} deg (both panels at one scale)",
-    )
-
-
-def joint_groups(chain: Chain, side: str) -> list[tuple[str, list[int]]]:
-    """The joints of one side (joint-vector indices) grouped by the module they lead to: the
-    joints after the previous module up to and including this module's row; joints beyond the
-    last module of the side form a group of their own."""
-    rows = chain.rows(side)
-    ends = sorted((m.link, m.name) for m in chain.modules if m.side == side)
-    groups, before = [], chain.side_joints(side, 0)
-    for link, name in ends + [(len(rows), f"beyond {ends[-1][1]}" if ends else f"side {side}")]:
-        upto = chain.side_joints(side, link)
-        if len(upto) > len(before):
-            groups.append((name, list(upto[len(before) :])))
-        before = upto
-    return groups
-
-
-def trajectory_scene(res: PlanResult) -> Result:
-    """What trajectory.png shows: the samples (``t_s``, ``q_rad``, ``qd_rad_s``,
-    ``qdd_rad_s2``), the limits, the joints per side grouped by module, the clearances (m), the
-    base's attitude change in Σ_I and (keep/target) its angle to the goal attitude (deg)."""
-    import numpy as np
-
-    from ..attitude.physics import rotation_angle_deg
-
-    tr, chain, ff = res.trajectory, res.chain, res.free_floating
-    segs = len(tr.segment_durations_s)
-    return Result(
-        t_s=tr.t_s,
-        q_rad=tr.q_rad,
-        qd_rad_s=tr.qd_rad_s,
-        qdd_rad_s2=tr.qdd_rad_s2,
-        velocity_max_rad_s=np.asarray(chain.velocity_max_rad_s),
-        acceleration_max_rad_s2=np.asarray(chain.acceleration_max_rad_s2),
-        joint_names=list(chain.joint_names),
-        joint_groups={side: joint_groups(chain, side) for side in "ab"},
-        clearance_varying_m=res.sample_clearance_varying_m,
-        clearance_m=res.sample_clearance_m,
-        clearance_lower_bound_m=res.check.clearance_lower_bound_m,
-        attitude_change_deg=ff.poses.attitude_change_deg,
-        to_goal_deg=None
-        if ff.R_goal is None
-        else np.array([rotation_angle_deg(ff.R_goal.T @ R) for R in ff.poses.R]),
-        base_attitude=res.options.base_attitude,
-        segment_start_s=np.asarray(tr.segment_start_s),
-        title=f"{res.start.name} -> {res.goal.name}: {tr.duration_s:.2f} s, {segs} segment"
-        f"{'s' if segs != 1 else ''}, sampled every {tr.dt_s:g} s",
-    )
-
-
-def frame_samples(
-    t_s: np.ndarray, *, fps: int = FPS, max_frames: int = MAX_FRAMES
-) -> tuple[np.ndarray, int]:
-    """``(sample indices, k)``: every k-th trajectory sample and the last one, k the smallest
-    stride that plays at least real time at ``fps`` within ``max_frames`` frames."""
-    import numpy as np
-
-    n = t_s.size
-    if n < 2:
-        return np.arange(n), 1
-    dt = float(t_s[1] - t_s[0])
-    stride = max(
-        1, math.ceil(1.0 / (fps * dt) - 1e-9), math.ceil((n - 1) / (max_frames - 1) - 1e-9)
-    )
-    idx = np.arange(0, n, stride)
-    if idx[-1] != n - 1:
-        idx = np.r_[idx, n - 1]
-    return idx, stride
-
-
-def closest_moving_pairs(chain: Chain, Q_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per configuration (rows of ``Q_rad``): the index (:func:`module_pairs` order) of the pair
-    of smallest clearance among the pairs the joints move relative to each other, and that
-    clearance (m). Neighbours keep a fixed gap (107.18 mm on smsrs9), which says nothing of the
-    motion; a chain without moving pairs falls back to all pairs."""
-    import numpy as np
-
-    from ...model.kinematics import kinematics, pair_clearances_m
-
-    C = np.atleast_2d(pair_clearances_m(chain, Q_rad))
-    pairs = kinematics(chain).counted_pairs
-    k = pairs[np.argmin(C[:, pairs], axis=1)]
-    return k, C[np.arange(C.shape[0]), k]
-
-
-def inertial_poses(res: PlanResult, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """At the trajectory samples ``idx``: the base's pose in Σ_I (len(idx), 4, 4) from the
-    plan's free-floating report, and every module's pose in Σ_I (len(idx), modules, 4, 4),
-    metres: the module frames of Σ_b carried by the base's pose."""
-    import numpy as np
-
-    from ...model.kinematics import module_poses
-
-    base = res.free_floating.poses
-    T_base = np.tile(np.eye(4), (len(idx), 1, 1))
-    T_base[:, :3, :3], T_base[:, :3, 3] = base.R[idx], base.p_m[idx]
-    in_base = np.array([module_poses(res.chain, q) for q in res.trajectory.q_rad[idx]])
-    return T_base, np.einsum("fij,fmjk->fmik", T_base, in_base)
-
-
-def film_scene(res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRAMES) -> Result:
-    """What the film shows, per frame (the samples :func:`frame_samples` chooses): ``t_s``,
-    the base's pose ``T_base`` and the modules' ``poses`` in Σ_I (m), the base's turn so far
-    ``turned_deg``, the closest pair that moves relative to each other (``pair``: module
-    indices, ``clearance_m``); ``frames``: the sample of each film frame, the last one held
-    :data:`HOLD_S`; the modules, the title and the speed."""
-    import numpy as np
-
-    from ...model.kinematics import module_pairs
-
-    chain, tr = res.chain, res.trajectory
-    idx, stride = frame_samples(tr.t_s, fps=fps, max_frames=max_frames)
-    T_base, poses = inertial_poses(res, idx)
-    k_pair, clearance = closest_moving_pairs(chain, tr.q_rad[idx])
-    speed = stride * tr.dt_s * fps
-    hold = max(0, round(HOLD_S * fps))
-    return Result(
-        **_modules(chain),
-        t_s=tr.t_s[idx],
-        T_base=T_base,
-        poses=poses,
-        turned_deg=res.free_floating.poses.attitude_change_deg[idx],
-        pair=np.array(module_pairs(chain))[k_pair].reshape(-1, 2),
-        clearance_m=clearance,
-        frames=list(range(len(idx))) + [len(idx) - 1] * hold,
-        fps=fps,
-        title=f"{res.start.name} -> {res.goal.name} on {chain.name}: {tr.duration_s:.2f} s",
-        speed="real time" if speed <= 1 + 1e-9 else f"x{speed:g} speed",
-    )
 
 
 # --- drawing: in this process or in the drawers ---------------------------------------------------
@@ -339,7 +113,7 @@ def _read_message(fd: int) -> Any:
 
 _CODE = (
     "import sys; sys.path[:] = {path!r}; "
-    "from smsrs_plan.planning.output.render import serve; serve({prepare!r}, {second!r})"
+    "from smsrs_plan.planning.output.drawers import serve; serve({prepare!r}, {second!r})"
 )
 
 
@@ -625,15 +399,10 @@ def start_rendering(res: PlanResult, *, animation: bool = True) -> Rendering:
     the film): with drawers (:func:`start_drawers`) they are drawn from now on, in parallel,
     while the caller goes on (writing trajectory.csv and plan.json, say);
     :meth:`Rendering.files` waits for them."""
-
-    def jobs():  # the longest first
-        if animation:
-            yield "film", film_scene(res)
-        yield "trajectory", trajectory_scene(res)
-        yield "configuration", configuration_scene(res)
+    from .scenes import plan_scenes
 
     what = "the figures and the film" if animation else "the figures"
-    return Rendering(jobs(), animation, what)
+    return Rendering(plan_scenes(res, animation=animation), animation, what)
 
 
 def render_files(res: PlanResult, *, animation: bool = True) -> dict[str, bytes]:
@@ -643,13 +412,3 @@ def render_files(res: PlanResult, *, animation: bool = True) -> dict[str, bytes]
     Drawn by the drawer processes when :func:`start_drawers` has started them (the figures and
     the film at the same time), else in this process; the same bytes either way."""
     return start_rendering(res, animation=animation).files()
-
-
-def animation_file(
-    res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRAMES, prefer_mp4: bool = True
-) -> tuple[str, bytes]:
-    """``(file name, content)`` of the plan's film: ``animation.mp4`` with ffmpeg, else ``.gif``
-    (drawn in this process)."""
-    from .film import film
-
-    return film(film_scene(res, fps=fps, max_frames=max_frames), prefer_mp4=prefer_mp4)
