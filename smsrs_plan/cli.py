@@ -333,32 +333,8 @@ def _common_options() -> _Parser:
     return common
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
-
-    common = _common_options()
-    parser = _Parser(
-        prog="smsrs-plan",
-        description="Inverse kinematics and reconfiguration planning for space modular "
-        "self-reconfigurable satellites.",
-        epilog=_exit_code_text(),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    parser.add_argument("--version", action="version", version=f"smsrs-plan {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    epilog = _exit_code_text()
-
-    def command(name: str, *, help: str, description: str) -> _Parser:
-        """A subcommand: the common options, the exit codes after its help."""
-        return sub.add_parser(
-            name,
-            help=help,
-            description=description,
-            parents=[common],
-            epilog=epilog,
-            formatter_class=argparse.RawDescriptionHelpFormatter,
-        )
-
+def _ik_command(command: Callable[..., _Parser]) -> None:
+    """The ``ik`` subcommand's options (``command``: :func:`build_parser`'s factory)."""
     ik = command(
         "ik",
         help="solve the inverse kinematics of a case",
@@ -395,6 +371,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ik.set_defaults(run=_ik)
 
+
+def _plan_command(command: Callable[..., _Parser]) -> None:
+    """The ``plan`` subcommand's options (``command``: :func:`build_parser`'s factory)."""
     pl = command(
         "plan",
         help="plan the motion from a configuration to the one a task asks for",
@@ -435,6 +414,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--json", action="store_true", help="print plan.json's content on stdout too")
     pl.set_defaults(run=_plan)
 
+
+def _bench_command(command: Callable[..., _Parser]) -> None:
+    """The ``bench`` subcommand's options (``command``: :func:`build_parser`'s factory)."""
     bench = command(
         "bench",
         help="compare the IK algorithms over many seeded runs",
@@ -494,6 +476,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.set_defaults(run=_bench)
 
+
+def _export_command(command: Callable[..., _Parser]) -> None:
+    """The ``export`` subcommand's options (``command``: :func:`build_parser`'s factory)."""
     export = command(
         "export",
         help="write the chain in another tool's format (URDF)",
@@ -508,6 +493,9 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--out", help="file to write (default <chain name>.urdf; - for stdout)")
     export.set_defaults(run=_export)
 
+
+def _simulate_command(command: Callable[..., _Parser]) -> None:
+    """The ``simulate`` subcommand's options (``command``: :func:`build_parser`'s factory)."""
     simulate = command(
         "simulate",
         help="replay a plan in the MuJoCo physics engine and compare the base's motion",
@@ -524,6 +512,36 @@ def build_parser() -> argparse.ArgumentParser:
     )
     simulate.add_argument("--json", action="store_true", help="print the report as JSON")
     simulate.set_defaults(run=_simulate)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    common = _common_options()
+    parser = _Parser(
+        prog="smsrs-plan",
+        description="Inverse kinematics and reconfiguration planning for space modular "
+        "self-reconfigurable satellites.",
+        epilog=_exit_code_text(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"smsrs-plan {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    epilog = _exit_code_text()
+
+    def command(name: str, *, help: str, description: str) -> _Parser:
+        """A subcommand: the common options, the exit codes after its help."""
+        return sub.add_parser(
+            name,
+            help=help,
+            description=description,
+            parents=[common],
+            epilog=epilog,
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+
+    for add in (_ik_command, _plan_command, _bench_command, _export_command, _simulate_command):
+        add(command)
     return parser
 
 

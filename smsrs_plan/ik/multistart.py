@@ -10,8 +10,8 @@ fitness (so inside the limits and collision-free) is the result: on a reachable 
 the whole solve. A zero-residual answer whose modules still overlap is handed to the IPOPT
 least-squares stage (collision constraints) as a start. Stage 0 ends early once ``lm_probe``
 starts all stopped with a residual (cost above ``ZERO_RESIDUAL``) and none met the task: the
-target looks unreachable, and the IPOPT stages below, unchanged and on their own seeded stream,
-find its best compromise (case2 gives, seed for seed, the answer it gave without stage 0).
+target looks unreachable, and the IPOPT stages below, on their own seeded stream, find its best
+compromise (the answer they give without stage 0, seed for seed).
 
 The global stage of the paper (SHCP) spends tens of thousands of fitness evaluations to find a
 basin that IPOPT then polishes. Here the value a loose least-squares solve reaches identifies
@@ -109,23 +109,7 @@ def multistart(
     t0 = time.perf_counter()
     lo, hi = fitness.lower_rad, fitness.upper_rad
     options = {**(ipopt_options or {}), **SCREEN_OPTIONS, **(screen_options or {})}
-    screened: list[tuple[float, np.ndarray]] = []
-    log, stages, iterations = [], [], 0
-    best_q, best_f, message = None, math.inf, ""
-
-    def consider(q: np.ndarray, f: float) -> None:
-        nonlocal best_q, best_f
-        if f < best_f:
-            best_q, best_f = q, f
-
-    def polished(q: np.ndarray, **options) -> None:
-        """Polish ``q`` (its later stages skipped once the exact-position stage converged)."""
-        nonlocal iterations
-        res = polish(fitness, q, ftol=ftol, epigraph_after_exact=False, **options)
-        stages.append(res.stages)
-        iterations += sum(s["iterations"] for s in res.stages)
-        consider(res.x, res.fun)
-
+    run = _Run(fitness, ftol)
     guess = None if x0 is None else np.clip(np.asarray(x0, float), lo, hi)
     lm, colliding = _levenberg_stage(
         fitness,
@@ -137,26 +121,107 @@ def multistart(
         min_distance_rad,
         guess,
     )
-    log.extend(lm["log"])
-    consider(lm["q"], lm["f"])
-    if best_f <= ftol:
+    run.log.extend(lm["log"])
+    run.consider(lm["q"], lm["f"])
+    if run.done:
+        return run.result("fitness tolerance reached (Levenberg-Marquardt)", lm, t0)
+    if _colliding_stage(run, colliding, options, ipopt_options):
+        return run.result("fitness tolerance reached", lm, t0)
+    screened, best_ls, message = _screen(
+        run,
+        options,
+        ipopt_options,
+        seed=seed,
+        guess=guess,
+        max_starts=max_starts,
+        min_starts=min_starts,
+        confirm=confirm,
+        confirm_rtol=confirm_rtol,
+        n_sample=n_sample,
+        min_distance_rad=min_distance_rad,
+        deadline=None if time_budget_s is None else (t0, time_budget_s),
+    )
+    t_screen = time.perf_counter() - t0
+    if not run.done:
+        candidates = screened + ([best_ls] if best_ls is not None else [])
+        for q in _distinct_basins(candidates, n_candidates, confirm_rtol):
+            run.polished(
+                q,
+                ipopt_options={**POLISH_OPTIONS, **(ipopt_options or {})},
+                least_squares_first=False,
+            )
+            if run.done:
+                break
+    return run.result(message, lm, t0, t_screen=t_screen, success=run.done)
+
+
+class _Run:
+    """What one :func:`multistart` has found so far: the best point (``best_q``, paper fitness
+    ``best_f``), the screening ``log``, the polish ``stages``, the IPOPT ``iterations``."""
+
+    def __init__(self, fitness: Fitness, ftol: float) -> None:
+        self.fitness, self.ftol = fitness, ftol
+        self.best_q: np.ndarray | None = None
+        self.best_f = math.inf
+        self.log: list[dict] = []
+        self.stages: list = []
+        self.iterations = 0
+
+    @property
+    def done(self) -> bool:
+        """The best point meets the task to ``ftol``."""
+        return self.best_f <= self.ftol
+
+    def consider(self, q: np.ndarray, f: float) -> None:
+        if f < self.best_f:
+            self.best_q, self.best_f = q, f
+
+    def polished(self, q: np.ndarray, **options) -> None:
+        """Polish ``q`` (its later stages skipped once the exact-position stage converged)."""
+        res = polish(self.fitness, q, ftol=self.ftol, epigraph_after_exact=False, **options)
+        self.stages.append(res.stages)
+        self.iterations += sum(s["iterations"] for s in res.stages)
+        self.consider(res.x, res.fun)
+
+    def result(
+        self,
+        message: str,
+        lm: dict,
+        t0: float,
+        *,
+        t_screen: float | None = None,
+        success: bool = True,
+    ) -> MultistartResult:
+        """The answer; ``t_screen`` None: the search ended while screening (no polish stage)."""
+        now = time.perf_counter() - t0
         return MultistartResult(
-            x=best_q,
-            fun=best_f,
-            nstarts=len(log),
-            screen=log,
-            polish_stages=stages,
-            ipopt_iterations=0,
-            success=True,
-            message="fitness tolerance reached (Levenberg-Marquardt)",
+            x=self.best_q,
+            fun=self.best_f,
+            nstarts=len(self.log),
+            screen=self.log,
+            polish_stages=self.stages,
+            ipopt_iterations=self.iterations,
+            success=success,
+            message=message,
             lm_iterations=lm["iterations"],
-            timing_s={"screen": time.perf_counter() - t0, "polish": 0.0},
+            timing_s={"screen": now, "polish": 0.0}
+            if t_screen is None
+            else {"screen": t_screen, "polish": now - t_screen},
         )
+
+
+def _colliding_stage(
+    run: _Run, colliding: list[np.ndarray], options: dict, ipopt_options: dict | None
+) -> bool:
+    """The zero-residual but overlapping answers of stage 0 pushed apart by the least-squares
+    IPOPT (collision constraints), polished when it meets the task there; True when one meets
+    the task to ``ftol``."""
+    fitness = run.fitness
     for x0 in colliding:
         q, info = least_squares(fitness, x0, ipopt_options=options)
-        iterations += info["iterations"]
-        consider(q, fitness(q))
-        log.append(
+        run.iterations += info["iterations"]
+        run.consider(q, fitness(q))
+        run.log.append(
             {
                 "least_squares": info["objective"],
                 "fitness": fitness(q),
@@ -165,31 +230,42 @@ def multistart(
                 "stage": "lm_colliding",
             }
         )
-        if best_f > ftol and info["objective"] < ZERO_RESIDUAL:
-            polished(q, ipopt_options=ipopt_options)
-        if best_f <= ftol:
-            return MultistartResult(
-                x=best_q,
-                fun=best_f,
-                nstarts=len(log),
-                screen=log,
-                polish_stages=stages,
-                ipopt_iterations=iterations,
-                success=True,
-                message="fitness tolerance reached",
-                lm_iterations=lm["iterations"],
-                timing_s={"screen": time.perf_counter() - t0, "polish": 0.0},
-            )
+        if not run.done and info["objective"] < ZERO_RESIDUAL:
+            run.polished(q, ipopt_options=ipopt_options)
+        if run.done:
+            return True
+    return False
+
+
+def _screen(
+    run: _Run,
+    options: dict,
+    ipopt_options: dict | None,
+    *,
+    seed: int,
+    guess: np.ndarray | None,
+    max_starts: int,
+    min_starts: int,
+    confirm: int,
+    confirm_rtol: float,
+    n_sample: int,
+    min_distance_rad: float,
+    deadline: tuple[float, float] | None,
+) -> tuple[list[tuple[float, np.ndarray]], tuple[float, np.ndarray] | None, str]:
+    """Stage 1, the screening of seeded starts by the loose least-squares IPOPT (module
+    docstring; ``deadline``: (start time, budget s)). Returns the screened independent starts
+    (least-squares value, point), the lowest least-squares point and why the screening ended."""
+    fitness = run.fitness
     rng = np.random.default_rng([seed, 2])  # stage 1's stream (made only when stage 1 runs)
     starts = _starts(fitness, rng, n_sample, min_distance_rad)
     if guess is not None:
         starts = itertools.chain([guess], starts)
     paths = [fitness.model.kin.joints_between(i, j) for i, j in fitness.model.pair_modules]
+    screened: list[tuple[float, np.ndarray]] = []
     best_ls: tuple[float, np.ndarray] | None = None
     for start in range(max_starts):
-        if time_budget_s is not None and start > 0 and time.perf_counter() - t0 > time_budget_s:
-            message = f"time budget {time_budget_s:g} s reached"
-            break
+        if deadline is not None and start > 0 and time.perf_counter() - deadline[0] > deadline[1]:
+            return screened, best_ls, f"time budget {deadline[1]:g} s reached"
         mutate = len(screened) >= min_starts and start % 2 == 1 and best_ls is not None
         if mutate:
             assert best_ls is not None  # mutate asks for it
@@ -198,8 +274,8 @@ def multistart(
             x0 = next(starts)
         q, info = least_squares(fitness, x0, ipopt_options=options)
         f = fitness(q)
-        iterations += info["iterations"]
-        log.append(
+        run.iterations += info["iterations"]
+        run.log.append(
             {
                 "least_squares": info["objective"],
                 "fitness": f,
@@ -210,15 +286,13 @@ def multistart(
         )
         if best_ls is None or info["objective"] < best_ls[0]:
             best_ls = (info["objective"], q)
-        consider(q, f)
-        if best_f <= ftol:
-            message = "fitness tolerance reached"
-            break
+        run.consider(q, f)
+        if run.done:
+            return screened, best_ls, "fitness tolerance reached"
         if info["objective"] < ZERO_RESIDUAL:
-            polished(q, ipopt_options=ipopt_options)
-            if best_f <= ftol:
-                message = "fitness tolerance reached"
-                break
+            run.polished(q, ipopt_options=ipopt_options)
+            if run.done:
+                return screened, best_ls, "fitness tolerance reached"
         if mutate:
             continue
         screened.append((info["objective"], q))
@@ -227,33 +301,8 @@ def multistart(
             len(screened) >= min_starts
             and sum(v <= lowest * (1 + confirm_rtol) + 1e-300 for v, _ in screened) >= confirm
         ):
-            message = f"lowest least-squares basin reached from {confirm} starts"
-            break
-    else:
-        message = f"{max_starts} starts screened"
-    t_screen = time.perf_counter() - t0
-    if best_f > ftol:
-        candidates = screened + ([best_ls] if best_ls is not None else [])
-        for q in _distinct_basins(candidates, n_candidates, confirm_rtol):
-            polished(
-                q,
-                ipopt_options={**POLISH_OPTIONS, **(ipopt_options or {})},
-                least_squares_first=False,
-            )
-            if best_f <= ftol:
-                break
-    return MultistartResult(
-        x=best_q,
-        fun=best_f,
-        nstarts=len(log),
-        screen=log,
-        polish_stages=stages,
-        ipopt_iterations=iterations,
-        success=best_f <= ftol,
-        message=message,
-        lm_iterations=lm["iterations"],
-        timing_s={"screen": t_screen, "polish": time.perf_counter() - t0 - t_screen},
-    )
+            return screened, best_ls, f"lowest least-squares basin reached from {confirm} starts"
+    return screened, best_ls, f"{max_starts} starts screened"
 
 
 def _levenberg_stage(

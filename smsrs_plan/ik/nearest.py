@@ -164,6 +164,47 @@ def nearest_solution(
     f_best = fitness(q_best)
     bound = float(f_rest_fn(q_best, fitness.target)) + 0.5 * fitness_tol
     params = np.r_[fitness.target, q_start, bound]
+    q_cur, f_cur, d_cur, runs = _rounds(
+        fitness, solver, params, (lbg, ubg), q_best, q_start, f_best,
+        fitness_tol=fitness_tol, step_rad=step_rad, max_rounds=max_rounds,
+    )  # fmt: skip
+    improved = q_cur is not q_best
+    message = (
+        "nearest equally accurate solution found"
+        if improved
+        else "no nearer solution within the fitness tolerance: the first stage's solution is kept"
+    )
+    return NearestResult(
+        x=q_cur,
+        fun=f_cur,
+        best_fun=f_best,
+        distance_rad=d_cur,
+        best_distance_rad=float(np.linalg.norm(q_best - q_start)),
+        improved=improved,
+        equalities=int(np.sum((lbg == 0) & (ubg == 0))),
+        runs=runs,
+        timing_s={"total": time.perf_counter() - t0},
+        success=True,
+        message=message,
+    )
+
+
+def _rounds(
+    fitness: Fitness,
+    solver,
+    params: np.ndarray,
+    g_bounds: tuple[np.ndarray, np.ndarray],
+    q_best: np.ndarray,
+    q_start: np.ndarray,
+    f_best: float,
+    *,
+    fitness_tol: float,
+    step_rad: float,
+    max_rounds: int,
+) -> tuple[np.ndarray, float, float, list[dict]]:
+    """The rounds of :func:`nearest_solution` from ``q_best``: the last accepted point, its
+    fitness and distance from ``q_start`` (rad), and per round what IPOPT did."""
+    lbg, ubg = g_bounds
     q_cur, f_cur = q_best, f_best
     d_cur = float(np.linalg.norm(q_best - q_start))
     runs = []
@@ -190,22 +231,4 @@ def nearest_solution(
         q_cur, f_cur, d_cur = q, f, d
         if gain < 1e-9:
             break
-    improved = q_cur is not q_best
-    message = (
-        "nearest equally accurate solution found"
-        if improved
-        else "no nearer solution within the fitness tolerance: the first stage's solution is kept"
-    )
-    return NearestResult(
-        x=q_cur,
-        fun=f_cur,
-        best_fun=f_best,
-        distance_rad=d_cur,
-        best_distance_rad=float(np.linalg.norm(q_best - q_start)),
-        improved=improved,
-        equalities=int(np.sum((lbg == 0) & (ubg == 0))),
-        runs=runs,
-        timing_s={"total": time.perf_counter() - t0},
-        success=True,
-        message=message,
-    )
+    return q_cur, f_cur, d_cur, runs

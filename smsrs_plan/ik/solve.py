@@ -26,6 +26,7 @@ import logging
 import math
 import os
 import time
+from typing import Any
 
 import numpy as np
 
@@ -267,18 +268,19 @@ def solve_ik(
         each other must keep; closer counts as a collision (``build_fitness``). Default 0, the
         paper's test (``smsrs-plan plan`` uses 5 mm).
     """
-    check_options(
-        method=method,
-        seed=seed,
-        iterations=iterations,
-        ftol=ftol,
-        n_polish=n_polish,
-        n_starts=n_starts,
-        reached_tol=reached_tol,
-        time_budget_s=time_budget_s,
-        global_options=global_options,
-        ipopt_options=ipopt_options,
-    )
+    choices: dict[str, Any] = {
+        "method": method,
+        "seed": seed,
+        "iterations": iterations,
+        "ftol": ftol,
+        "n_polish": n_polish,
+        "n_starts": n_starts,
+        "reached_tol": reached_tol,
+        "time_budget_s": time_budget_s,
+        "global_options": global_options,
+        "ipopt_options": ipopt_options,
+    }
+    check_options(**choices)  # before the fitness is built (which may compile)
     t_start = time.perf_counter()
     case, chain = _as_case_and_chain(case, chain)
     fitness = build_fitness(
@@ -287,21 +289,7 @@ def solve_ik(
         compiled=default_compiled(method) if compiled is None else compiled,
         clearance_margin_m=clearance_margin_m,
     )
-    return solve_fitness(
-        fitness,
-        method=method,
-        seed=seed,
-        iterations=iterations,
-        ftol=ftol,
-        n_polish=n_polish,
-        n_starts=n_starts,
-        global_options=global_options,
-        ipopt_options=ipopt_options,
-        reached_tol=reached_tol,
-        time_budget_s=time_budget_s,
-        q0=q0,
-        _t_start=t_start,
-    )
+    return solve_fitness(fitness, **choices, q0=q0, _t_start=t_start)
 
 
 def default_compiled(method: str) -> bool | str:
@@ -394,29 +382,8 @@ def _solve_fitness(
 ) -> IKResult:
     deadline = None if time_budget_s is None else t_start + time_budget_s
     if method == "fast":
-        fast = multistart(
-            fitness,
-            seed=seed,
-            ftol=ftol,
-            time_budget_s=time_budget_s,
-            ipopt_options=ipopt_options,
-            x0=q0,
-        )
-        return _result(
-            fitness,
-            fast.x,
-            method=method,
-            seed=seed,
-            evaluations=fitness.evaluations,
-            ipopt_iterations=fast.ipopt_iterations,
-            history={"screen": fast.screen},
-            polish_stages=fast.polish_stages,
-            reached_tol=reached_tol,
-            timing_s={
-                "global": fast.timing_s["screen"],
-                "polish": fast.timing_s["polish"],
-                "total": time.perf_counter() - t_start,
-            },
+        return _solve_fast(
+            fitness, seed, ftol, ipopt_options, reached_tol, time_budget_s, q0, t_start
         )
     global_name, _, polish_name = method.partition("+")
     history, evaluations = None, 0
@@ -438,26 +405,10 @@ def _solve_fitness(
             starts = _diverse_starts(search.population_x, search.population_f, q, n_polish, 0.05)
         elif q0 is not None and fitness(q0) < search.fun:
             q = q0  # the guess is better than anything the search found
-    if q0 is not None and (polish_name or global_name == "ipopt"):
-        starts.insert(0, q0)
     if polish_name or global_name == "ipopt":
-        # uniform random starts inside the joint limits (Eq. 20), their own seeded stream
-        rng = np.random.default_rng([seed, 1])
-        lo, hi = fitness.lower_rad, fitness.upper_rad
-        starts += [lo + (hi - lo) * rng.random(lo.size) for _ in range(n_starts)]
+        starts = _polish_starts(fitness, starts, q0, seed, n_starts)
     t_polish0 = time.perf_counter()
-    stages, ipopt_iterations = [], 0
-    best_f = fitness(q) if q is not None else math.inf
-    for k, x0 in enumerate(starts):
-        if deadline is not None and k > 0 and time.perf_counter() > deadline:
-            break
-        res = polish(fitness, x0, ftol=ftol, ipopt_options=ipopt_options)
-        stages.append(res.stages)
-        ipopt_iterations += sum(s["iterations"] for s in res.stages)
-        if res.fun < best_f:
-            q, best_f = res.x, res.fun
-        if best_f <= ftol:
-            break
+    q, stages, ipopt_iterations = _polish_best(fitness, starts, q, ftol, ipopt_options, deadline)
     t_polish = time.perf_counter() - t_polish0 if starts else 0.0
     if q is None:  # a global search given max_evaluations=0 (global_options) and no polish start
         raise ValueError(
@@ -476,6 +427,81 @@ def _solve_fitness(
         reached_tol=reached_tol,
         timing_s={"global": t_global, "polish": t_polish, "total": time.perf_counter() - t_start},
     )
+
+
+def _solve_fast(
+    fitness: Fitness,
+    seed: int,
+    ftol: float,
+    ipopt_options: dict | None,
+    reached_tol: float,
+    time_budget_s: float | None,
+    q0: np.ndarray | None,
+    t_start: float,
+) -> IKResult:
+    """Method ``fast``: :func:`~smsrs_plan.ik.multistart.multistart`."""
+    fast = multistart(
+        fitness,
+        seed=seed,
+        ftol=ftol,
+        time_budget_s=time_budget_s,
+        ipopt_options=ipopt_options,
+        x0=q0,
+    )
+    return _result(
+        fitness,
+        fast.x,
+        method="fast",
+        seed=seed,
+        evaluations=fitness.evaluations,
+        ipopt_iterations=fast.ipopt_iterations,
+        history={"screen": fast.screen},
+        polish_stages=fast.polish_stages,
+        reached_tol=reached_tol,
+        timing_s={
+            "global": fast.timing_s["screen"],
+            "polish": fast.timing_s["polish"],
+            "total": time.perf_counter() - t_start,
+        },
+    )
+
+
+def _polish_starts(
+    fitness: Fitness, starts: list[np.ndarray], q0: np.ndarray | None, seed: int, n_starts: int
+) -> list[np.ndarray]:
+    """The polish's starts: the guess ``q0``, the global search's diverse points ``starts``,
+    then ``n_starts`` uniform random starts inside the joint limits (Eq. 20, their own seeded
+    stream)."""
+    rng = np.random.default_rng([seed, 1])
+    lo, hi = fitness.lower_rad, fitness.upper_rad
+    guess = [] if q0 is None else [q0]
+    return guess + starts + [lo + (hi - lo) * rng.random(lo.size) for _ in range(n_starts)]
+
+
+def _polish_best(
+    fitness: Fitness,
+    starts: list[np.ndarray],
+    q: np.ndarray | None,
+    ftol: float,
+    ipopt_options: dict | None,
+    deadline: float | None,
+) -> tuple[np.ndarray | None, list, int]:
+    """Polish ``starts`` in turn (no new one after ``deadline`` but the first; none after one
+    reaches ``ftol``): the best of them and ``q`` (the global search's answer, or None), the
+    polish stages and the IPOPT iterations."""
+    stages, ipopt_iterations = [], 0
+    best_f = fitness(q) if q is not None else math.inf
+    for k, x0 in enumerate(starts):
+        if deadline is not None and k > 0 and time.perf_counter() > deadline:
+            break
+        res = polish(fitness, x0, ftol=ftol, ipopt_options=ipopt_options)
+        stages.append(res.stages)
+        ipopt_iterations += sum(s["iterations"] for s in res.stages)
+        if res.fun < best_f:
+            q, best_f = res.x, res.fun
+        if best_f <= ftol:
+            break
+    return q, stages, ipopt_iterations
 
 
 # what result_at carries over from the result of another configuration of the same solve

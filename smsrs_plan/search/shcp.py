@@ -87,11 +87,17 @@ def shcp(
         counter = counter + 1 if stalled else 0
         if counter > patience or (algorithm == "cma" and es.stop()):
             counter = 0
-            if algorithm == "cma":
-                mean = np.clip(np.asarray(es.mean, float), lower, upper)
-                swarm.seed_best(mean, float(rec.evaluate(mean[None, :])[0]))
-                algorithm = "pso"
-            else:
-                es = new_cma(swarm.best_x, cma_sigma0_rad, lower, upper, rng, cma_popsize)
-                algorithm = "cma"
+            algorithm, es = _hand_over(algorithm, es, swarm, rec, rng, cma_sigma0_rad, cma_popsize)
     return rec.result(stop_message(rec), (swarm.p_best_x, swarm.p_best_f))
+
+
+def _hand_over(algorithm, es, swarm, rec, rng, cma_sigma0_rad, cma_popsize):
+    """The local stage's switch: CMA-ES → PSO (the swarm's G_best seeded at CMA-ES's latest
+    mean, within the bounds), PSO → CMA-ES (a new CMA-ES at G_best). Returns the algorithm
+    now running and the CMA-ES."""
+    lower, upper = swarm.lower, swarm.upper
+    if algorithm == "cma":
+        mean = np.clip(np.asarray(es.mean, float), lower, upper)
+        swarm.seed_best(mean, float(rec.evaluate(mean[None, :])[0]))
+        return "pso", es
+    return "cma", new_cma(swarm.best_x, cma_sigma0_rad, lower, upper, rng, cma_popsize)

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 import warnings
+from pathlib import Path
 
 import pytest
 
@@ -95,3 +96,9 @@ def test_scenes_are_plain_data_and_drawing_needs_no_solver(short_plan, tmp_path)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split("]")[1].split() == ["False", "False"], out.stdout
     assert "'animation.gif'" in out.stdout
+
+
+def test_the_drawers_import_this_smsrs_plan():
+    """The drawer's module path starts with the folder holding this very package."""
+    assert (drawers.PACKAGE_ROOT / "smsrs_plan" / "__init__.py").is_file()
+    assert drawers.PACKAGE_ROOT / "smsrs_plan" == Path(drawers.__file__).resolve().parents[2]

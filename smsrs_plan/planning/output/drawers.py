@@ -111,6 +111,8 @@ def _read_message(fd: int) -> Any:
     return pickle.loads(_read_exactly(fd, n))
 
 
+# the folder that holds this smsrs_plan package: the drawers import the same code as this process
+PACKAGE_ROOT = Path(__file__).resolve().parents[3]
 _CODE = (
     "import sys; sys.path[:] = {path!r}; "
     "from smsrs_plan.planning.output.drawers import serve; serve({prepare!r}, {second!r})"
@@ -227,7 +229,7 @@ class _Drawer:
 
 def _spawn(first: tuple[str, ...], second: tuple[str, ...] | None) -> list[_Drawer]:
     """Start the drawer process (and, with ``second``, the second drawer it forks)."""
-    path = [str(Path(__file__).resolve().parents[2]), *sys.path]
+    path = [str(PACKAGE_ROOT), *sys.path]
     extra: tuple = ()
     fds: tuple[int, ...] = ()
     if second is not None:

@@ -348,68 +348,57 @@ def trajectory_layout() -> Figure:
     return fig
 
 
-def trajectory_figure(scene: Result, *, layout: Figure | None = None) -> Figure:
-    """Per side (columns a, b): joint angles, velocities and accelerations against time, one
-    colour per module the joints lead to and one line style per joint of it; below, the smallest
-    pair clearance, and the base's attitude change in Σ_I (free-floating motion; with
-    ``--base-attitude keep|target`` also its angle to the goal attitude). A side that does not
-    move is drawn on a fixed ±1 deg span and says so (else the axis would autoscale to 1e-10 deg
-    of rounding noise).
-
-    ``scene``: :func:`smsrs_plan.planning.output.scenes.trajectory_scene` of the plan; ``layout``: an
-    unused :func:`trajectory_layout` to fill (default: a new one)."""
-    tr = scene
-    fig = trajectory_layout() if layout is None else layout
-    panels = iter(fig.axes)
+def _joint_panels(panels: Any, tr: Result, side: str) -> None:
+    """The angle, velocity and acceleration panels of one side (the next three of ``panels``)."""
     values_of = {
         "q": (np.degrees(tr.q_rad), None),
         "qd": (np.degrees(tr.qd_rad_s), np.degrees(tr.velocity_max_rad_s)),
         "qdd": (np.degrees(tr.qdd_rad_s2), np.degrees(tr.acceleration_max_rad_s2)),
     }
     names = tr.joint_names
-    for side in ("a", "b"):
-        groups = tr.joint_groups[side]
-        joints = [k for _, ks in groups for k in ks]
-        still = not joints or np.ptp(np.degrees(tr.q_rad[:, joints]), axis=0).max() < 1e-6
-        for row, (key, _) in enumerate(_SERIES):
-            values, limit = values_of[key]
-            ax = next(panels)
-            for g, (module, ks) in enumerate(groups):
-                for n, k in enumerate(ks):
-                    ax.plot(
-                        tr.t_s,
-                        values[:, k],
-                        color="0.4" if still else _joint_colour(g, n),
-                        lw=1.4,
-                        ls=_JOINT_STYLES[n % len(_JOINT_STYLES)],
-                        label=f"{names[k]} ({module})",
-                    )
-            if limit is not None and joints:
-                for sign in (1, -1):
-                    ax.axhline(sign * limit[joints].max(), color="0.4", lw=0.8, ls=(0, (4, 4)))
-            lo, hi = ax.get_ylim()
-            if still or hi - lo < _MIN_SPAN[key]:
-                mid = float(values[:, joints].mean()) if joints else 0.0
-                span = max(
-                    _MIN_SPAN[key],
-                    abs(limit[joints].max()) * 2.2
-                    if limit is not None and still and joints
-                    else 0.0,
+    groups = tr.joint_groups[side]
+    joints = [k for _, ks in groups for k in ks]
+    still = not joints or np.ptp(np.degrees(tr.q_rad[:, joints]), axis=0).max() < 1e-6
+    for row, (key, _) in enumerate(_SERIES):
+        values, limit = values_of[key]
+        ax = next(panels)
+        for g, (module, ks) in enumerate(groups):
+            for n, k in enumerate(ks):
+                ax.plot(
+                    tr.t_s,
+                    values[:, k],
+                    color="0.4" if still else _joint_colour(g, n),
+                    lw=1.4,
+                    ls=_JOINT_STYLES[n % len(_JOINT_STYLES)],
+                    label=f"{names[k]} ({module})",
                 )
-                ax.set_ylim(mid - span / 2, mid + span / 2)
-            if row == 0:
-                ax.set_title(f"side {side}" + (": does not move" if still else ""), fontsize=12)
-                if joints and not still:
-                    ax.legend(
-                        loc="upper center",
-                        bbox_to_anchor=(0.5, -0.03),
-                        fontsize=7.5,
-                        ncol=min(4, len(groups)),
-                        frameon=False,
-                        columnspacing=1.0,
-                        handlelength=2.4,
-                    )
-    ax = next(panels)
+        if limit is not None and joints:
+            for sign in (1, -1):
+                ax.axhline(sign * limit[joints].max(), color="0.4", lw=0.8, ls=(0, (4, 4)))
+        lo, hi = ax.get_ylim()
+        if still or hi - lo < _MIN_SPAN[key]:
+            mid = float(values[:, joints].mean()) if joints else 0.0
+            span = max(
+                _MIN_SPAN[key],
+                abs(limit[joints].max()) * 2.2 if limit is not None and still and joints else 0.0,
+            )
+            ax.set_ylim(mid - span / 2, mid + span / 2)
+        if row == 0:
+            ax.set_title(f"side {side}" + (": does not move" if still else ""), fontsize=12)
+            if joints and not still:
+                ax.legend(
+                    loc="upper center",
+                    bbox_to_anchor=(0.5, -0.03),
+                    fontsize=7.5,
+                    ncol=min(4, len(groups)),
+                    frameon=False,
+                    columnspacing=1.0,
+                    handlelength=2.4,
+                )
+
+
+def _clearance_panel(ax: Any, tr: Result) -> None:
+    """The smallest clearances over the motion, the certified bound and zero, mm."""
     ax.plot(
         tr.t_s,
         tr.clearance_varying_m * 1e3,
@@ -436,7 +425,10 @@ def trajectory_figure(scene: Result, *, layout: Figure | None = None) -> Figure:
     ax.legend(
         loc="center left", bbox_to_anchor=(0.005, 0.5), fontsize=8, frameon=True, framealpha=0.85
     )
-    ax = next(panels)
+
+
+def _attitude_panel(ax: Any, tr: Result) -> None:
+    """The base's attitude change in Σ_I (and its angle to the goal attitude), deg."""
     ax.plot(
         tr.t_s,
         tr.attitude_change_deg,
@@ -454,6 +446,25 @@ def trajectory_figure(scene: Result, *, layout: Figure | None = None) -> Figure:
             label=f"angle to the goal attitude (--base-attitude {tr.base_attitude})",
         )
     ax.legend(loc="upper left", fontsize=8, frameon=True, framealpha=0.85)
+
+
+def trajectory_figure(scene: Result, *, layout: Figure | None = None) -> Figure:
+    """Per side (columns a, b): joint angles, velocities and accelerations against time, one
+    colour per module the joints lead to and one line style per joint of it; below, the smallest
+    pair clearance, and the base's attitude change in Σ_I (free-floating motion; with
+    ``--base-attitude keep|target`` also its angle to the goal attitude). A side that does not
+    move is drawn on a fixed ±1 deg span and says so (else the axis would autoscale to 1e-10 deg
+    of rounding noise).
+
+    ``scene``: :func:`smsrs_plan.planning.output.scenes.trajectory_scene` of the plan; ``layout``: an
+    unused :func:`trajectory_layout` to fill (default: a new one)."""
+    tr = scene
+    fig = trajectory_layout() if layout is None else layout
+    panels = iter(fig.axes)
+    for side in ("a", "b"):
+        _joint_panels(panels, tr, side)
+    _clearance_panel(next(panels), tr)
+    _attitude_panel(next(panels), tr)
     for a in fig.axes:
         for t in tr.segment_start_s[1:]:
             a.axvline(t, color="0.5", ls=":", lw=1)

@@ -102,14 +102,11 @@ def _endpoint(ep, q_rad, ik) -> dict:
     return out
 
 
-def plan_document(res: PlanResult) -> dict:
-    """The content of plan.json: degrees, metres, seconds; joint-vector order of docs/design.md."""
-    chain, tr, c = res.chain, res.trajectory, res.check
-    dq = np.degrees(np.abs(res.joint_motion_rad))
-    selection = None
+def _selection(res: PlanResult) -> dict | None:
+    """plan.json's ``ik_select``: how the goal's configuration was chosen (None: a goal state)."""
     if res.nearest is not None:
         n = res.nearest
-        selection = {
+        return {
             "mode": "nearest",
             "message": n.message,
             "fitness_tol": res.options.fitness_tol,
@@ -121,30 +118,42 @@ def plan_document(res: PlanResult) -> dict:
             "task_equalities": n.equalities,
             "ipopt_rounds": n.runs,
         }
-    elif res.ik is not None:
-        selection = {"mode": "best"}
-    path = None
-    if res.path is not None:
-        path = {
-            "method": res.options.path_method,
-            "message": res.path.message,
-            "timing_s": res.path.timing_s,
-        }
-        for key in (
-            "knots",
-            "attempts",
-            "planner",
-            "n_state_checks",
-            "n_motion_checks",
-            "n_configurations",
-        ):
-            if key in res.path:
-                path[key] = res.path[key]
+    return {"mode": "best"} if res.ik is not None else None
+
+
+_PATH_KEYS = (
+    "knots",
+    "attempts",
+    "planner",
+    "n_state_checks",
+    "n_motion_checks",
+    "n_configurations",
+)
+
+
+def _path_record(res: PlanResult) -> dict | None:
+    """plan.json's ``path_optimisation``: how the waypoints were found (None: the straight
+    segment)."""
+    if res.path is None:
+        return None
+    path = {
+        "method": res.options.path_method,
+        "message": res.path.message,
+        "timing_s": res.path.timing_s,
+    }
+    path.update({key: res.path[key] for key in _PATH_KEYS if key in res.path})
+    return path
+
+
+def plan_document(res: PlanResult) -> dict:
+    """The content of plan.json: degrees, metres, seconds; joint-vector order of docs/design.md."""
+    chain, tr, c = res.chain, res.trajectory, res.check
+    dq = np.degrees(np.abs(res.joint_motion_rad))
     return {
         "start": _endpoint(res.start, res.q_start_rad, res.start_ik),
         "goal": _endpoint(res.goal, res.q_goal_rad, None),
         "ik": res.ik.to_json_dict() if res.ik is not None else None,
-        "ik_select": selection,
+        "ik_select": _selection(res),
         "joint_names": list(chain.joint_names),
         "joint_motion_deg": _deg(res.joint_motion_rad),
         "total_joint_motion_deg": float(dq.sum()),
@@ -160,7 +169,7 @@ def plan_document(res: PlanResult) -> dict:
         "rest_to_rest_duration_s": float(tr.rest_to_rest_duration_s),
         "direct_segment_collision_free": res.direct,
         "direct_segment_check": res.direct_check.message,
-        "path_optimisation": path,
+        "path_optimisation": _path_record(res),
         "collision_free_certified": c.success,
         "certified_motion": (
             "timed" if tr.mode in ("nonstop", "along-path") else "piecewise straight path"

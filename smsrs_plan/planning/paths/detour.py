@@ -162,27 +162,12 @@ def find_detour(
     evals0 = clearance.evaluations
     n = chain.n_joints
     q0, q1 = np.asarray(q_start_rad, float), np.asarray(q_goal_rad, float)
-    ends = clearance(np.vstack([q0, q1]))
     margin = float(clearance_margin_m)
-    gap = float(ends.min()) - margin
-    clearance_m = margin + (min(float(clearance_m), gap / 4) if gap > 0 else float(clearance_m))
-
+    clearance_m = _edge_clearance(clearance, q0, q1, float(clearance_m), margin)
     space = joint_space(chain)
     si = ob.SpaceInformation(space)
     counts = {"state": 0, "motion": 0}
-
-    def vector(state) -> np.ndarray:
-        return np.fromiter((state[k] for k in range(n)), float, n)
-
-    def valid(state) -> bool:
-        counts["state"] += 1
-        return bool(clearance(vector(state)).min() > clearance_m)  # a Python bool (OMPL needs one)
-
-    class CertifiedMotion(ob.MotionValidator):
-        def checkMotion(self, a, b) -> bool:
-            counts["motion"] += 1
-            return bool(certify_segment(clearance, vector(a), vector(b), clearance_m=clearance_m))
-
+    vector, valid, CertifiedMotion = _checkers(clearance, n, clearance_m, counts)
     si.setStateValidityChecker(valid)
     motion = CertifiedMotion(si)
     si.setMotionValidator(motion)
@@ -196,26 +181,12 @@ def find_detour(
     limit = DETOUR_TIME_S if time_limit_s is None else float(time_limit_s)
     status = ss.solve(limit)
     t_plan = time.perf_counter() - t0
-    solved = bool(ss.haveExactSolutionPath())
-
-    def states(path) -> np.ndarray:
-        return np.array([vector(path.getState(i)) for i in range(path.getStateCount())])
-
     raw = W = None
     t_simplify = 0.0
-    if solved:
-        path = ss.getSolutionPath()
-        raw = states(path)
-        if simplify:
-            t1 = time.perf_counter()
-            og.PathSimplifier(si).simplifyMax(path)
-        W = states(path)
-        W[0], W[-1] = q0, q1  # the planner copies them; keep them bit-exact
-        if simplify:
-            W = straighten_joints(
-                clearance, W, velocity_max_rad_s=chain.velocity_max_rad_s, clearance_m=clearance_m
-            )
-            t_simplify = time.perf_counter() - t1
+    if ss.haveExactSolutionPath():
+        raw, W, t_simplify = _waypoints(
+            ss, si, vector, (q0, q1), chain, clearance, clearance_m, simplify
+        )
     t2 = time.perf_counter()
     check = None if W is None else check_path(chain, W, clearance_margin_m=margin)
     t_check = time.perf_counter() - t2
@@ -225,16 +196,27 @@ def find_detour(
         "check": t_check,
         "total": time.perf_counter() - t0,
     }
+    # drop OMPL's objects in a fixed order (the Python motion validator last)
+    del ss, si, motion
+    found = (W, check, raw)
+    searched = (planner, limit, status, counts, clearance.evaluations - evals0)
+    return _detour_result(found, searched, timing)
+
+
+def _detour_result(found: tuple, searched: tuple, timing: dict[str, float]) -> DetourResult:
+    """The DetourResult of what OMPL ``found`` (waypoints or None, their check, the raw path)
+    and how it ``searched`` (planner, time limit s, status, validity and motion checks,
+    clearance evaluations)."""
+    W, check, raw = found
+    planner, limit, status, counts, evaluations = searched
     common = dict(
         planner=planner,
         raw_waypoints=raw,
         timing_s=timing,
         n_state_checks=counts["state"],
         n_motion_checks=counts["motion"],
-        n_configurations=clearance.evaluations - evals0,
+        n_configurations=evaluations,
     )
-    # drop OMPL's objects in a fixed order (the Python motion validator last)
-    del ss, si, motion
     if W is not None and check is not None and check.success:
         return DetourResult(
             success=True,
@@ -250,3 +232,58 @@ def find_detour(
         else f"the path OMPL {planner} found is not certified ({check.message})"
     )
     return DetourResult(success=False, waypoints_rad=None, check=check, **common, message=why)
+
+
+def _edge_clearance(
+    clearance: BatchClearance, q0: np.ndarray, q1: np.ndarray, clearance_m: float, margin: float
+) -> float:
+    """The clearance (m) every edge of the detour keeps: the margin plus ``clearance_m``, or a
+    quarter of the ends' own gap beyond the margin when that is smaller."""
+    gap = float(clearance(np.vstack([q0, q1])).min()) - margin
+    return margin + (min(clearance_m, gap / 4) if gap > 0 else clearance_m)
+
+
+def _checkers(clearance: BatchClearance, n: int, clearance_m: float, counts: dict[str, int]):
+    """OMPL's state validity checker and motion validator class for the detour: a state keeps
+    more than ``clearance_m``, an edge is certified by :func:`certify_segment` (``counts``: how
+    many of each were asked), and the state → vector conversion they share."""
+    from ompl import base as ob
+
+    def vector(state) -> np.ndarray:
+        return np.fromiter((state[k] for k in range(n)), float, n)
+
+    def valid(state) -> bool:
+        counts["state"] += 1
+        return bool(clearance(vector(state)).min() > clearance_m)  # a Python bool (OMPL needs one)
+
+    class CertifiedMotion(ob.MotionValidator):
+        def checkMotion(self, a, b) -> bool:
+            counts["motion"] += 1
+            return bool(certify_segment(clearance, vector(a), vector(b), clearance_m=clearance_m))
+
+    return vector, valid, CertifiedMotion
+
+
+def _waypoints(ss, si, vector, ends, chain: Chain, clearance, clearance_m: float, simplify: bool):
+    """The solution path of OMPL's ``ss``: its raw states, the waypoints (simplified by OMPL's
+    ``PathSimplifier`` and :func:`straighten_joints` with ``simplify``; the ``ends`` (start,
+    goal) as given: the planner copies them, they stay bit-exact) and the time simplifying took
+    (s)."""
+    from ompl import geometric as og
+
+    def states(path) -> np.ndarray:
+        return np.array([vector(path.getState(i)) for i in range(path.getStateCount())])
+
+    path = ss.getSolutionPath()
+    raw = states(path)
+    t1 = time.perf_counter()
+    if simplify:
+        og.PathSimplifier(si).simplifyMax(path)
+    W = states(path)
+    W[0], W[-1] = ends
+    if not simplify:
+        return raw, W, 0.0
+    W = straighten_joints(
+        clearance, W, velocity_max_rad_s=chain.velocity_max_rad_s, clearance_m=clearance_m
+    )
+    return raw, W, time.perf_counter() - t1

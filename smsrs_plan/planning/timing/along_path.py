@@ -23,7 +23,7 @@ declares one, up to 5, else 3, the protocol's). A path whose ``__call__`` and
 ``derivative_bound`` give orders above 3 should say so with ``max_derivative_order``: with the
 protocol's three orders alone, the bound of ``|q'''|`` on every piece is the path's bound over
 all of ``[0, 1]``, and a path that curves more in some places than in others is timed for its
-worst everywhere (a quintic B-spline of benchmarks/along_path.py: about 1.6 times longer). On
+worst everywhere (measured: docs/results/moved_from_comments.md). On
 a piece, ``s(t)`` is (part of) a ruckig profile of
 one degree of freedom inside a box ``0 ≤ ṡ ≤ V``, ``|s̈| ≤ A``, ``|s⃛| ≤ Jₛ``: ruckig keeps its
 limits at every instant, and with ``ṡ ≥ 0`` the piece's time is the time ``s`` takes from
@@ -680,6 +680,34 @@ def plan_along_path(
     depends on its arguments only (no random choice). A trajectory that would need more than
     ``max_samples`` samples raises InputError (source ``--dt``).
     """
+    q0, q1 = _checked_arguments(path, chain, dt_s, method, pieces, horizon, levels)
+    t_start = time.perf_counter()
+    lim = _limits(chain)
+    straight = plan_trajectory(np.vstack([q0, q1]), chain, dt_s=dt_s, max_samples=max_samples)
+    b, cuts, boxes, used, note = _profile(
+        path, chain, lim, method=method, pieces=int(pieces), horizon=int(horizon), levels=levels
+    )
+    prof = SProfile(cuts)
+    t = sample_grid(prof.duration_s, dt_s, max_samples)
+    s_at = prof(t)  # s, ṡ, s̈, s⃛ at the samples
+    samples = (t, s_at, joint_state(path, *s_at))
+    t_timed = time.perf_counter()
+    timed: MotionCheck | None = None
+    if check:
+        state_at = _state_at(path, prof)
+        timed = check_timed(
+            chain, state_at, prof.duration_s, dt_s=dt_s, clearance_margin_m=clearance_margin_m
+        )
+    t_end = time.perf_counter()
+    timing = {"total": t_end - t_start, "timing": t_timed - t_start, "timed_check": t_end - t_timed}
+    return _result(
+        path, chain, prof, samples, (b, cuts, boxes, used, note), straight, timed, timing
+    )
+
+
+def _checked_arguments(path, chain, dt_s, method, pieces, horizon, levels):
+    """The path's end points (rad), once :func:`plan_along_path`'s arguments are checked
+    (ValueError naming the one that is wrong)."""
     if not dt_s > 0:
         raise ValueError(f"dt_s must be positive, not {dt_s}")
     if method not in METHODS:
@@ -692,48 +720,59 @@ def plan_along_path(
     q1 = np.asarray(path.q_goal_rad, float)
     if q0.shape != (chain.n_joints,) or q1.shape != (chain.n_joints,):
         raise ValueError(f"the path must have {chain.n_joints} joints")
-    t_start = time.perf_counter()
-    lim = _limits(chain)
-    straight = plan_trajectory(np.vstack([q0, q1]), chain, dt_s=dt_s, max_samples=max_samples)
+    return q0, q1
+
+
+def _profile(
+    path: JointPath, chain: Chain, lim, *, method: str, pieces: int, horizon: int, levels
+) -> tuple[PathBounds, list[Cut], list[tuple[float, float, float]], str, str]:
+    """The profile of s by ``method`` (module docstring): the path's bounds on the pieces, the
+    cuts and the box of each, the method that made it (``"global"`` when ``"pieces"`` found
+    none) and why it fell back."""
     note = ""
     boxes: list[tuple[float, float, float]] = []
     cuts: list[Cut] = []
     if not np.any(np.asarray(path.derivative_bound(1), float) > 0):  # the path does not move
-        b = path_bounds(path, np.array([0.0, 1.0]))
-        used = method
-    else:
-        used = method
-        sampled = _Sampled(path, np.linspace(0.0, 1.0, _GRID + 1))
-        if method == "pieces":
-            edges = sampled.edges_for(chain, int(pieces))
-            b = sampled.bounds(edges)
-            try:
-                win = _Windows(b, lim, tuple(float(mu) for mu in levels), NU)
-                cuts, boxes = _pieces_profile(edges, win, horizon=int(horizon))
-            except RuntimeError as err:
-                interrupts.check()  # an interrupt is not a reason to fall back
-                used, note = "global", f"pieces: {err}"
-        if used == "global":
-            b = sampled.bounds(np.array([0.0, 1.0]))
-            cuts, boxes = _global_profile(b, lim)
-    prof = SProfile(cuts)
+        return path_bounds(path, np.array([0.0, 1.0])), cuts, boxes, method, note
+    used = method
+    sampled = _Sampled(path, np.linspace(0.0, 1.0, _GRID + 1))
+    if method == "pieces":
+        edges = sampled.edges_for(chain, pieces)
+        b = sampled.bounds(edges)
+        try:
+            win = _Windows(b, lim, tuple(float(mu) for mu in levels), NU)
+            cuts, boxes = _pieces_profile(edges, win, horizon=horizon)
+        except RuntimeError as err:
+            interrupts.check()  # an interrupt is not a reason to fall back
+            used, note = "global", f"pieces: {err}"
+    if used == "global":
+        b = sampled.bounds(np.array([0.0, 1.0]))
+        cuts, boxes = _global_profile(b, lim)
+    return b, cuts, boxes, used, note
+
+
+def _result(
+    path: JointPath,
+    chain: Chain,
+    prof: SProfile,
+    samples: tuple[np.ndarray, tuple, tuple],
+    made: tuple[PathBounds, list[Cut], list, str, str],
+    straight: TrajectoryResult,
+    timed: MotionCheck | None,
+    timing: dict[str, float],
+) -> TrajectoryResult:
+    """The TrajectoryResult of :func:`plan_along_path`: ``samples`` the sample times, the
+    profile there and the joints' (q, q̇, q̈, q⃛), ``made`` what :func:`_profile` returned."""
     T = prof.duration_s
-    t = sample_grid(T, dt_s, max_samples)
-    s, sd, sdd, sddd = prof(t)
-    states = joint_state(path, s, sd, sdd, sddd)
-    t_timed = time.perf_counter()
-    timed: MotionCheck | None = None
-    if check:
-        timed = check_timed(
-            chain, _state_at(path, prof), T, dt_s=dt_s, clearance_margin_m=clearance_margin_m
-        )
-    t_end = time.perf_counter()
+    t, (s, sd, sdd, sddd), states = samples
+    b, cuts, boxes, used, note = made
+    q0, q1 = np.asarray(path.q_start_rad, float), np.asarray(path.q_goal_rad, float)
     return trajectory_result(
         mode="along-path",
         t_s=t,
         states=states,
         waypoints_rad=np.vstack([q0, q1]),
-        dt_s=dt_s,
+        dt_s=straight.dt_s,
         duration_s=T,
         segment_durations_s=[T],
         segment_start_s=[0.0],
@@ -749,16 +788,12 @@ def plan_along_path(
         sdd_1_s2=sdd,
         sddd_1_s3=sddd,
         s_profile=prof,
-        pieces=_binding(b, lim, prof, boxes, chain.joint_names) if cuts else [],
+        pieces=_binding(b, _limits(chain), prof, boxes, chain.joint_names) if cuts else [],
         path_bounds=b,
         within_joint_limits=bool(
             np.all(b.q_min_rad >= chain.q_min_rad) and np.all(b.q_max_rad <= chain.q_max_rad)
         ),
-        timing_s={
-            "total": t_end - t_start,
-            "timing": t_timed - t_start,
-            "timed_check": t_end - t_timed,
-        },
+        timing_s=timing,
     )
 
 

@@ -168,6 +168,70 @@ def _timed_check(
     )
 
 
+# a candidate ruckig could time: (duration s, its plan.json entry, V, trajs, segment durations)
+_Timed = tuple[float, dict[str, Any], np.ndarray, list[Trajectory], np.ndarray]
+
+
+def _timed_candidates(
+    W: np.ndarray,
+    rest: TrajectoryResult,
+    chain: Chain,
+    scales: tuple[float, ...],
+    straight_scales: tuple[float, ...],
+) -> tuple[list[_Timed], list[dict[str, Any]]]:
+    """Every candidate of the two families (module docstring) timed by ruckig through the
+    waypoints ``W``: those ruckig could time, and plan.json's record of each candidate."""
+    durations_rest = np.asarray(rest.segment_durations_s)
+    vmax = chain.velocity_max_rad_s
+    tries: list[tuple[float, int | None, np.ndarray]] = [
+        (scale, None, waypoint_velocities(W, durations_rest, vmax, scale)) for scale in scales
+    ]
+    tries += [
+        (scale, k, straight_segment_velocities(W, durations_rest, vmax, k, scale))
+        for k in range(len(W) - 1)
+        for scale in straight_scales
+    ]
+    timed: list[_Timed] = []
+    candidates: list[dict[str, Any]] = []  # plan.json's records, one per candidate
+    for scale, straight, V in tries:
+        trajs = nonstop_segments(
+            W, V, chain, phase_segments=() if straight is None else (straight,)
+        )
+        entry: dict[str, Any] = {
+            "scale": scale,
+            "straight_segment": straight,
+            "duration_s": None,
+            "certified": False,
+            "why": "ruckig found no segment",
+        }
+        candidates.append(entry)
+        if trajs is None:
+            continue
+        durations = np.array([tr.duration for tr in trajs])
+        total = float(durations.sum())
+        entry.update(duration_s=total, why="not checked: a shorter candidate is certified")
+        timed.append((total, entry, V, trajs, durations))
+    return timed, candidates
+
+
+def _first_certified(timed: list[_Timed], chain: Chain, dt_s: float, clearance_margin_m: float):
+    """The shortest candidate whose timed motion is certified and stays inside the joint
+    limits, ``(total, entry, V, trajs, durations, starts, check)``, or None; each checked
+    candidate's entry says why it was not taken."""
+    # shortest first (stable: equal durations keep the order of the tries); the first certified wins
+    for total, entry, V, trajs, durations in sorted(timed, key=lambda c: c[0]):
+        if not _within_position_limits(trajs, chain):
+            entry["why"] = "leaves the joint limits"
+            continue
+        starts = np.r_[0.0, np.cumsum(durations)[:-1]]
+        check = _timed_check(chain, trajs, starts, durations, total, dt_s, clearance_margin_m)
+        entry["certified"] = check.success
+        entry["why"] = check.message
+        if check.success:
+            return total, entry, V, trajs, durations, starts, check
+    return None
+
+
 def plan_nonstop_trajectory(
     waypoints_rad: np.ndarray,
     chain: Chain,
@@ -194,50 +258,8 @@ def plan_nonstop_trajectory(
     W = rest.waypoints_rad
     if len(W) < 3:
         return rest
-    durations_rest = np.asarray(rest.segment_durations_s)
-    vmax = chain.velocity_max_rad_s
-    tries: list[tuple[float, int | None, np.ndarray]] = [
-        (scale, None, waypoint_velocities(W, durations_rest, vmax, scale)) for scale in scales
-    ]
-    tries += [
-        (scale, k, straight_segment_velocities(W, durations_rest, vmax, k, scale))
-        for k in range(len(W) - 1)
-        for scale in straight_scales
-    ]
-    # (duration s, candidate entry, V, trajs, durations) of every candidate ruckig could time
-    timed: list[tuple[float, dict[str, Any], np.ndarray, list[Trajectory], np.ndarray]] = []
-    candidates: list[dict[str, Any]] = []  # plan.json's records, one per candidate
-    for scale, straight, V in tries:
-        trajs = nonstop_segments(
-            W, V, chain, phase_segments=() if straight is None else (straight,)
-        )
-        entry: dict[str, Any] = {
-            "scale": scale,
-            "straight_segment": straight,
-            "duration_s": None,
-            "certified": False,
-            "why": "ruckig found no segment",
-        }
-        candidates.append(entry)
-        if trajs is None:
-            continue
-        durations = np.array([tr.duration for tr in trajs])
-        total = float(durations.sum())
-        entry.update(duration_s=total, why="not checked: a shorter candidate is certified")
-        timed.append((total, entry, V, trajs, durations))
-    best = None
-    # shortest first (stable: equal durations keep the order of ``tries``); the first certified wins
-    for total, entry, V, trajs, durations in sorted(timed, key=lambda c: c[0]):
-        if not _within_position_limits(trajs, chain):
-            entry["why"] = "leaves the joint limits"
-            continue
-        starts = np.r_[0.0, np.cumsum(durations)[:-1]]
-        check = _timed_check(chain, trajs, starts, durations, total, dt_s, clearance_margin_m)
-        entry["certified"] = check.success
-        entry["why"] = check.message
-        if check.success:
-            best = (total, entry, V, trajs, durations, starts, check)
-            break
+    timed, candidates = _timed_candidates(W, rest, chain, scales, straight_scales)
+    best = _first_certified(timed, chain, dt_s, clearance_margin_m)
     if best is None:
         rest.update(candidates=candidates)
         return rest
