@@ -166,7 +166,7 @@ def urdf_robot(chain: Chain):
     at_frame: dict[tuple[str, int], list[Module]] = {}
     for m in chain.modules:
         at_frame.setdefault(("a" if m.side == "base" else m.side, m.link), []).append(m)
-    base = next(m for m in chain.modules if m.side == "base")
+    base = chain.base_module
     links = [_link(y, base.name, base)]
     joints = []
 

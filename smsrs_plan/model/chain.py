@@ -246,6 +246,11 @@ class Chain:
         """Sort key along the chain: (0 for base/side a, 1 for side b; link index outward)."""
         return (1 if module.side == "b" else 0, module.link)
 
+    @functools.cached_property
+    def base_module(self) -> Module:
+        """The base module (side ``"base"``, frame 0: the chain file has exactly one)."""
+        return next(m for m in self.modules if m.side == "base")
+
     def modules_outward(self, side: str) -> tuple[int, ...]:
         """Indices (``modules`` order) of the modules of ``side`` (``"base"``, ``"a"`` or
         ``"b"``) from the base outward."""

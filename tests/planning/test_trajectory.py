@@ -4,7 +4,11 @@ import numpy as np
 import pytest
 from uneven import uneven_limits  # tests/planning is on sys.path
 
-from smsrs_plan.planning.timing.trajectory import plan_trajectory
+from smsrs_plan.model.files import InputError
+from smsrs_plan.planning.timing.along_path import plan_along_path
+from smsrs_plan.planning.timing.joint_path import HarmonicPath
+from smsrs_plan.planning.timing.nonstop import plan_nonstop_trajectory
+from smsrs_plan.planning.timing.trajectory import MODES, plan_trajectory, trajectory_result
 
 
 @pytest.fixture
@@ -109,3 +113,34 @@ def test_rest_to_rest_stays_on_the_segment_when_joint_limits_differ(chain):
         assert np.abs(tr.q_rad - (q0 + s[:, None] * d)).max() < 1e-9
         assert np.all(np.abs(tr.qd_rad_s) <= uneven.velocity_max_rad_s * (1 + 1e-9))
         assert np.all(np.abs(tr.qdd_rad_s2) <= uneven.acceleration_max_rad_s2 * (1 + 1e-9))
+
+
+def test_every_mode_has_the_one_sample_guard(chain, segment_ends):
+    """rest to rest, non-stop and along a path refuse, before any sample is made, a motion that
+    needs more than max_samples samples, with the same one line naming --dt."""
+    q0, q1 = segment_ends
+    W = np.vstack([q0, (q0 + q1) / 2 + 0.1, q1])
+    path = HarmonicPath(q0, q1, np.zeros((0, chain.n_joints)))
+    for make in (
+        lambda: plan_trajectory(W, chain, dt_s=0.1, max_samples=10),
+        lambda: plan_nonstop_trajectory(W, chain, dt_s=0.1, max_samples=10),
+        lambda: plan_along_path(path, chain, dt_s=0.1, check=False, max_samples=10),
+    ):
+        with pytest.raises(InputError, match=r"^--dt: the motion lasts .* maximum of 10; use a"):
+            make()
+
+
+def test_the_one_constructor_puts_both_ends_at_rest_and_knows_the_modes(chain, segment_ends):
+    q0, q1 = segment_ends
+    states = tuple(np.ones((4, q0.size)) for _ in range(4))
+    kw = dict(t_s=np.arange(4) * 0.1, waypoints_rad=np.vstack([q0, q1]), dt_s=0.1)
+    kw |= dict(duration_s=0.3, segment_durations_s=[0.3], segment_start_s=[0.0])
+    kw |= dict(independent_min_durations_s=[], rest_to_rest_duration_s=0.3, message="m")
+    tr = trajectory_result(mode="along-path", states=states, **kw)
+    np.testing.assert_array_equal(tr.q_rad[[0, -1]], [q0, q1])
+    for series in (tr.qd_rad_s, tr.qdd_rad_s2):
+        np.testing.assert_array_equal(series[[0, -1]], 0.0)
+    np.testing.assert_array_equal(tr.qddd_rad_s3[-1], 0.0)
+    assert tr.mode in MODES and tr.waypoint_velocities_rad_s.shape == (2, q0.size)
+    with pytest.raises(ValueError, match="mode must be one of rest-to-rest, nonstop, along-path"):
+        trajectory_result(mode="smooth", states=states, **kw)

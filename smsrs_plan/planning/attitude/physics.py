@@ -216,7 +216,7 @@ def target_attitude(chain: Chain, case, q_goal_rad: np.ndarray) -> tuple[np.ndar
     InputError: the fit would pick one of the equally good turns about that line by rounding.
     """
     targets = {t.module: np.asarray(t.T_inertial, float) for t in case.targets}
-    base = next(m.name for m in chain.modules if m.side == "base")
+    base = chain.base_module.name
     if base in targets:
         return targets[base][:3, :3].copy(), f"the case's inertial target for the base ({base})"
     T = module_poses(chain, q_goal_rad)
