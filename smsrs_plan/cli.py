@@ -153,7 +153,7 @@ def _plan(args: argparse.Namespace) -> int:
         return EXIT_NO_PLAN
     if res.ik is not None and not res.ik.reached:
         log.warning(
-            f"warning: the goal {res.goal.name} is {res.ik.compromise()}; the plan goes there "
+            f"warning: the goal {res.goal.name} is only {res.ik.compromise()}; the plan goes there "
             "(--strict refuses)"
         )
     written = write_plan(res, out, animation=args.animation)
@@ -554,6 +554,21 @@ def _configure_logging(args: argparse.Namespace, stream: TextIO | None) -> None:
     log.propagate = False
 
 
+@contextlib.contextmanager
+def _logging_to(args: argparse.Namespace, stream: TextIO | None) -> Iterator[None]:
+    """The ``smsrs_plan`` logger writes to ``stream`` while the command runs
+    (:func:`_configure_logging`), and is as it was afterwards: a program that runs
+    :func:`main` and then the API does not log to a stream that has since closed."""
+    handlers, level, propagate = log.handlers[:], log.level, log.propagate
+    _configure_logging(args, stream)
+    try:
+        yield
+    finally:
+        log.handlers[:] = handlers
+        log.setLevel(level)
+        log.propagate = propagate
+
+
 def _one_line(text: object) -> str:
     return " ".join(printable(text).split())
 
@@ -767,9 +782,12 @@ def _main(argv: list[str] | None) -> int:
         interrupts.settle()
         _say(sys.stderr, "smsrs-plan: interrupted")
         return EXIT_INTERRUPTED
-    with _output_streams(args.quiet) as err_stream, warnings.catch_warnings(record=True) as caught:
+    with (
+        _output_streams(args.quiet) as err_stream,
+        _logging_to(args, err_stream),
+        warnings.catch_warnings(record=True) as caught,
+    ):
         warnings.simplefilter("always")
-        _configure_logging(args, err_stream)
         try:
             code = args.run(args)
             interrupts.check()  # swallowed on the way (by IPOPT, a callback): the run is void

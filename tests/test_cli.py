@@ -1,6 +1,7 @@
 """Command-line conventions every command shares: exit codes, one-line errors, --version."""
 
 import json
+import logging
 
 import pytest
 
@@ -222,3 +223,13 @@ def test_ik_compiled_yes_fills_the_cache_the_default_then_uses(tmp_path, monkeyp
             assert not cache.exists() or not list(cache.iterdir())
     assert list(cache.glob("*-index-*.txt")) and list(cache.glob("*.so"))
     assert answers["no"] == answers["yes"] == answers["cached"]
+
+
+def test_the_logger_is_as_it_was_after_a_command(capsys):
+    """A program that runs main() and then the API logs where it did before, not to the
+    command's stream (which may have closed since: pytest's capture, a pipe)."""
+    log = logging.getLogger("smsrs_plan")
+    before = (log.handlers[:], log.level, log.propagate)
+    assert cli.main(["ik", "no-such-case"]) == cli.EXIT_INPUT
+    assert "no-such-case" in capsys.readouterr().err
+    assert (log.handlers, log.level, log.propagate) == before

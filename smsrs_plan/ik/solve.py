@@ -87,13 +87,13 @@ class IKResult(Result):
     """
 
     def compromise(self) -> str:
-        """How the target is missed, for a sentence about this answer: ``met only as a best
-        compromise (fitness F > tol; residual in a1 -> a4: 12.3 mm, 4.5 deg, ...)``, the pairs
-        of :attr:`residual_pairs` (every pair when none carries a share), in mm and deg."""
+        """How the target is missed, for a sentence about this answer: ``a best compromise
+        (fitness F > tol; residual in a1 -> a4: 12.3 mm, 4.5 deg, ...)``, the pairs of
+        :attr:`residual_pairs` (every pair when none carries a share), in mm and deg."""
         residual = {(p["from"], p["to"]) for p in self.residual_pairs}
         pairs = [p for p in self.pairs if (p["from"], p["to"]) in residual] or self.pairs
         return (
-            f"met only as a best compromise (fitness {self.fitness:.3e} > {self.reached_tol:g}; "
+            f"a best compromise (fitness {self.fitness:.3e} > {self.reached_tol:g}; "
             "residual in "
             + ", ".join(
                 f"{p['from']} -> {p['to']}: {p['position_error_m'] * 1e3:.1f} mm, "

@@ -119,7 +119,7 @@ def _solve(fitness: Fitness, options: PlanOptions) -> IKResult:
 
 def _refuse_compromise(res: IKResult, role: str) -> None:
     if not res.reached:
-        raise CompromiseError(f"the {role} {res.case} is {res.compromise()}", res)
+        raise CompromiseError(f"the {role} {res.case} is met only as {res.compromise()}", res)
 
 
 def configurations(ends: Endpoints, options: PlanOptions) -> Configurations:
