@@ -19,17 +19,17 @@ if __name__ == "__main__":  # python -m smsrs_plan.cli: the interrupt policy bef
 
 import argparse
 import contextlib
+import functools
 import io
 import json
 import logging
-import math
 import os
 import sys
 import traceback
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import NoReturn, TextIO
+from typing import Any, NoReturn, TextIO
 
 from . import interrupts, sim
 from .model import bounds
@@ -129,7 +129,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from .planning.output.render import start_drawers
+    from .planning.output.drawers import start_drawers
 
     start_drawers(animation=args.animation)  # they import matplotlib while this plans
     from .planning.output.files import check_plan_dir, write_plan
@@ -152,12 +152,9 @@ def _plan(args: argparse.Namespace) -> int:
         print(f"smsrs-plan: no plan: {err}", file=sys.stderr)
         return EXIT_NO_PLAN
     if res.ik is not None and not res.ik.reached:
-        worst = max(res.ik.pairs, key=lambda p: p["fitness"])
         log.warning(
-            f"warning: the goal {res.goal.name} is only a best compromise (fitness "
-            f"{res.ik.fitness:.3e}; {worst['from']} -> {worst['to']} off by "
-            f"{worst['position_error_m'] * 1e3:.1f} mm, {worst['attitude_error_deg']:.1f} "
-            "deg); the plan goes there (--strict refuses)"
+            f"warning: the goal {res.goal.name} is only {res.ik.compromise()}; the plan goes there "
+            "(--strict refuses)"
         )
     written = write_plan(res, out, animation=args.animation, viewer=args.viewer)
     out, doc = written.path, written.document
@@ -190,14 +187,23 @@ def _export(args: argparse.Namespace) -> int:
 def _view(args: argparse.Namespace) -> int:
     import webbrowser
 
+    from .planning.attitude.physics import base_poses
     from .planning.output.viewer import VIEWER_FILE, folder_page_data, page_html
     from .sim.mujoco import read_plan_folder
     from .writing import write_atomic
 
     folder = read_plan_folder(args.plan_dir)  # exit 2 for a folder that is not a plan
     path = Path(folder.path) / VIEWER_FILE
+    p_base_m = base_poses(  # the base's position in Σ_I, integrated again along the samples
+        folder.chain,
+        folder.q_rad,
+        qd_rad_s=folder.qd_rad_s,
+        t_s=folder.t_s,
+        R0=folder.R_start,
+        p0_m=folder.p_start_m,
+    ).p_m
     try:
-        write_atomic(path, page_html(folder_page_data(folder)))
+        write_atomic(path, page_html(folder_page_data(folder, p_base_m)))
     except OSError as err:
         raise OutputError(path, f"cannot be written ({err.strerror or err})") from None
     print(path)
@@ -227,41 +233,36 @@ def _short(text: str) -> str:
     return repr(text if len(text) <= 40 else text[:37] + "...")
 
 
-def _positive_float(text: str) -> float:
-    """An argparse type: a finite number > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, not {_short(text)}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, not {_short(text)}")
-    return value
+def _typed(whole: bool, check: Callable[[Any], Any], name: str):
+    """An argparse type: the text read as a whole number (``whole``) or a number, then checked
+    by ``check`` (a check of :mod:`~smsrs_plan.model.bounds` or of an option, whose messages
+    start with ``name``): one rule for the API and the command line."""
 
-
-def _whole_number(minimum: int, rule: str, maximum: int | None = None):
-    """An argparse type: a whole number ≥ ``minimum`` (and ≤ ``maximum``); ``rule`` says so."""
-
-    def parse(text: str) -> int:
+    def parse(text: str):
         try:
-            value = int(text)
+            value = int(text) if whole else float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"must be a whole number, not {_short(text)}"
-            ) from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"{rule}, not {value}")
-        if maximum is not None and value > maximum:
-            raise argparse.ArgumentTypeError(f"must be at most {maximum}, not {value}")
-        return value
+            what = "a whole number" if whole else "a number"
+            raise argparse.ArgumentTypeError(f"must be {what}, not {_short(text)}") from None
+        try:
+            return check(value)
+        except (TypeError, ValueError) as err:
+            raise argparse.ArgumentTypeError(str(err).removeprefix(f"{name} ")) from None
 
     return parse
 
 
+def _bounded(whole: bool, check: Callable[..., Any], **limits: Any):
+    """An argparse type checked by one of :mod:`~smsrs_plan.model.bounds`' checks."""
+    return _typed(whole, functools.partial(check, name="value", **limits), "value")
+
+
+_positive_float = _bounded(False, bounds.check_real, minimum=0.0, strict_minimum=True)
+_seed = _bounded(True, bounds.check_seed)
+
+
 def _count(maximum: int):
-    return _whole_number(1, "must be at least 1", maximum)
-
-
-_seed = _whole_number(0, "must not be negative", bounds.SEED_MAX)
+    return _bounded(True, bounds.check_count, maximum=maximum)
 
 
 def _option_type(name: str):
@@ -269,20 +270,9 @@ def _option_type(name: str):
     then checked by the option's own check (one rule for the API and the command line)."""
     from .planning.options import check_option, option_kind
 
-    kind = option_kind(name)
-
-    def parse(text: str):
-        try:
-            value = int(text) if kind in ("seed", "count") else float(text)
-        except ValueError:
-            what = "a whole number" if kind in ("seed", "count") else "a number"
-            raise argparse.ArgumentTypeError(f"must be {what}, not {_short(text)}") from None
-        try:
-            return check_option(name, value)
-        except (TypeError, ValueError) as err:
-            raise argparse.ArgumentTypeError(str(err).removeprefix(f"{name} ")) from None
-
-    return parse
+    return _typed(
+        option_kind(name) in ("seed", "count"), functools.partial(check_option, name), name
+    )
 
 
 def _add_plan_options(
@@ -377,32 +367,8 @@ def _common_options() -> _Parser:
     return common
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
-
-    common = _common_options()
-    parser = _Parser(
-        prog="smsrs-plan",
-        description="Inverse kinematics and reconfiguration planning for space modular "
-        "self-reconfigurable satellites.",
-        epilog=_exit_code_text(),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    parser.add_argument("--version", action="version", version=f"smsrs-plan {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    epilog = _exit_code_text()
-
-    def command(name: str, *, help: str, description: str) -> _Parser:
-        """A subcommand: the common options, the exit codes after its help."""
-        return sub.add_parser(
-            name,
-            help=help,
-            description=description,
-            parents=[common],
-            epilog=epilog,
-            formatter_class=argparse.RawDescriptionHelpFormatter,
-        )
-
+def _ik_command(command: Callable[..., _Parser]) -> None:
+    """The ``ik`` subcommand's options (``command``: :func:`build_parser`'s factory)."""
     ik = command(
         "ik",
         help="solve the inverse kinematics of a case",
@@ -439,6 +405,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ik.set_defaults(run=_ik)
 
+
+def _plan_command(command: Callable[..., _Parser]) -> None:
+    """The ``plan`` subcommand's options (``command``: :func:`build_parser`'s factory)."""
     pl = command(
         "plan",
         help="plan the motion from a configuration to the one a task asks for",
@@ -486,6 +455,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--json", action="store_true", help="print plan.json's content on stdout too")
     pl.set_defaults(run=_plan)
 
+
+def _bench_command(command: Callable[..., _Parser]) -> None:
+    """The ``bench`` subcommand's options (``command``: :func:`build_parser`'s factory)."""
     bench = command(
         "bench",
         help="compare the IK algorithms over many seeded runs",
@@ -545,6 +517,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.set_defaults(run=_bench)
 
+
+def _export_command(command: Callable[..., _Parser]) -> None:
+    """The ``export`` subcommand's options (``command``: :func:`build_parser`'s factory)."""
     export = command(
         "export",
         help="write the chain in another tool's format (URDF)",
@@ -559,6 +534,9 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--out", help="file to write (default <chain name>.urdf; - for stdout)")
     export.set_defaults(run=_export)
 
+
+def _simulate_command(command: Callable[..., _Parser]) -> None:
+    """The ``simulate`` subcommand's options (``command``: :func:`build_parser`'s factory)."""
     simulate = command(
         "simulate",
         help="replay a plan in the MuJoCo physics engine and compare the base's motion",
@@ -576,6 +554,9 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--json", action="store_true", help="print the report as JSON")
     simulate.set_defaults(run=_simulate)
 
+
+def _view_command(command: Callable[..., _Parser]) -> None:
+    """The ``view`` subcommand's options (``command``: :func:`build_parser`'s factory)."""
     view = command(
         "view",
         help="write plan.html for a plan folder and open it in the web browser",
@@ -589,6 +570,43 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-open", dest="open", action="store_false", help="write plan.html, do not open it"
     )
     view.set_defaults(run=_view)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    common = _common_options()
+    parser = _Parser(
+        prog="smsrs-plan",
+        description="Inverse kinematics and reconfiguration planning for space modular "
+        "self-reconfigurable satellites.",
+        epilog=_exit_code_text(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"smsrs-plan {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    epilog = _exit_code_text()
+
+    def command(name: str, *, help: str, description: str) -> _Parser:
+        """A subcommand: the common options, the exit codes after its help."""
+        return sub.add_parser(
+            name,
+            help=help,
+            description=description,
+            parents=[common],
+            epilog=epilog,
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+
+    for add in (
+        _ik_command,
+        _plan_command,
+        _bench_command,
+        _export_command,
+        _simulate_command,
+        _view_command,
+    ):
+        add(command)
     return parser
 
 
@@ -599,6 +617,21 @@ def _configure_logging(args: argparse.Namespace, stream: TextIO | None) -> None:
     log.handlers[:] = [handler]
     log.setLevel(level)
     log.propagate = False
+
+
+@contextlib.contextmanager
+def _logging_to(args: argparse.Namespace, stream: TextIO | None) -> Iterator[None]:
+    """The ``smsrs_plan`` logger writes to ``stream`` while the command runs
+    (:func:`_configure_logging`), and is as it was afterwards: a program that runs
+    :func:`main` and then the API does not log to a stream that has since closed."""
+    handlers, level, propagate = log.handlers[:], log.level, log.propagate
+    _configure_logging(args, stream)
+    try:
+        yield
+    finally:
+        log.handlers[:] = handlers
+        log.setLevel(level)
+        log.propagate = propagate
 
 
 def _one_line(text: object) -> str:
@@ -756,9 +789,9 @@ def _say(stream: TextIO | None, text: str) -> None:
 
 def _start_drawers_early(argv: list[str]) -> None:
     """``plan``: start the drawing processes before this process imports anything else (they
-    import matplotlib while it plans; planning/render.py). Idempotent: ``_plan`` asks again."""
+    import matplotlib while it plans; planning/output/drawers.py). Idempotent: ``_plan`` asks again."""
     if argv[:1] == ["plan"] and not {"-h", "--help"} & set(argv):
-        from .planning.output.render import start_drawers
+        from .planning.output.drawers import start_drawers
 
         start_drawers(animation="--no-animation" not in argv)
 
@@ -814,9 +847,12 @@ def _main(argv: list[str] | None) -> int:
         interrupts.settle()
         _say(sys.stderr, "smsrs-plan: interrupted")
         return EXIT_INTERRUPTED
-    with _output_streams(args.quiet) as err_stream, warnings.catch_warnings(record=True) as caught:
+    with (
+        _output_streams(args.quiet) as err_stream,
+        _logging_to(args, err_stream),
+        warnings.catch_warnings(record=True) as caught,
+    ):
         warnings.simplefilter("always")
-        _configure_logging(args, err_stream)
         try:
             code = args.run(args)
             interrupts.check()  # swallowed on the way (by IPOPT, a callback): the run is void

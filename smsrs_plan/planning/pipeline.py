@@ -41,7 +41,7 @@ from ..ik.solve import IKResult, default_compiled, result_at, solve_fitness
 from ..model.cases import Case
 from ..model.chain import Chain
 from ..model.fitness import Fitness, build_fitness
-from ..model.kinematics import pair_clearances_m
+from ..model.kinematics import kinematics, pair_clearances_m
 from ..model.result import Result
 from ..progress import progress
 from .attitude.physics import (
@@ -52,7 +52,7 @@ from .attitude.physics import (
 )
 from .attitude.smooth import smooth_attitude_path
 from .endpoints import Endpoint, Endpoints, resolve_endpoints
-from .motion_check import MotionCheck, check_segment, reported_pairs, sampled_collision
+from .motion_check import MotionCheck, check_segment, sampled_collision
 from .options import DEFAULT_CLEARANCE_MARGIN_M, PlanOptions, plan_options
 from .paths.detour import find_detour
 from .paths.pathopt import find_path, shorten_path
@@ -119,19 +119,7 @@ def _solve(fitness: Fitness, options: PlanOptions) -> IKResult:
 
 def _refuse_compromise(res: IKResult, role: str) -> None:
     if not res.reached:
-        residual = {(p["from"], p["to"]) for p in res.residual_pairs}
-        pairs = [p for p in res.pairs if (p["from"], p["to"]) in residual] or res.pairs
-        raise CompromiseError(
-            f"the {role} {res.case} is met only as a best compromise (fitness "
-            f"{res.fitness:.3e} > {res.reached_tol:g}; residual in "
-            + ", ".join(
-                f"{p['from']} -> {p['to']}: {p['position_error_m'] * 1e3:.1f} "
-                f"mm, {p['attitude_error_deg']:.1f} deg"
-                for p in pairs
-            )
-            + ")",
-            res,
-        )
+        raise CompromiseError(f"the {role} {res.case} is met only as {res.compromise()}", res)
 
 
 def configurations(ends: Endpoints, options: PlanOptions) -> Configurations:
@@ -307,7 +295,8 @@ def free_floating_motion(
     T0 = _start_pose(ends.start)
     R0, p0 = T0[:3, :3], T0[:3, 3]
     report = free_floating_report(chain, timed.trajectory, R0=R0, p0_m=p0)
-    report.update(R_start=R0, p_start_m=p0, R_goal=None, goal_matches=None, attitude_path=None,
+    report.update(R_start=R0, p_start_m=p0, R_goal=None, goal_matches=None,
+                  goal_attitude_error_deg=None, goal_tolerance_deg=None, attitude_path=None,
                   free_reference=None)  # fmt: skip
     free = FreeFloatingMotion(path.waypoints_rad, timed.trajectory, timed.check, path.check,
                               report, time.perf_counter() - t0, 0.0)  # fmt: skip
@@ -352,6 +341,7 @@ def free_floating_motion(
             f"{ap.attitude_error_deg:.2g} deg from it){hint}"
         )
     report.update(R_start=R0, p_start_m=p0, R_goal=R_goal, goal_matches=matches,
+                  goal_attitude_error_deg=err, goal_tolerance_deg=ATTITUDE_TOL_DEG,
                   attitude_path=ap, free_reference=free_ref)  # fmt: skip
     ends_only = np.vstack([conf.q_start_rad, conf.q_goal_rad])  # a smooth path has no corners
     return FreeFloatingMotion(ends_only, traj, traj.timed_check, ap.check, report, free.seconds,
@@ -430,7 +420,7 @@ def _plan_result(
         check=motion.check,
         path_check=motion.path_check,
         sample_clearance_m=C.min(axis=1),
-        sample_clearance_varying_m=C[:, reported_pairs(ends.chain)].min(axis=1),
+        sample_clearance_varying_m=C[:, kinematics(ends.chain).counted_pairs].min(axis=1),
         joint_motion_rad=conf.q_goal_rad - conf.q_start_rad,
         chain=ends.chain,
         free_floating=motion.report,

@@ -6,7 +6,7 @@ on the same time cursor, the joint angles and rates against their limits, the cl
 moving pairs (certified bound, margin), the base's attitude excursion (its band when the plan
 has one) and, when the chain has reaction wheels, their momentum and torque against capacity.
 
-Two steps, as for the pictures (:mod:`.render`): :func:`page_data` turns a plan into plain
+Two steps, as for the pictures (:mod:`.scenes`): :func:`page_data` turns a plan into plain
 numbers (module poses in Σ_I per sample, the curves, the limits: the page's *data*, one JSON
 object), made either from a :class:`~smsrs_plan.planning.result.PlanResult`
 (:func:`plan_page_data`, what ``smsrs-plan plan`` writes) or from a plan folder's plan.json and
@@ -78,7 +78,7 @@ def page_samples(n: int, max_samples: int = MAX_PAGE_SAMPLES) -> np.ndarray:
 
 
 def _modules(chain: Chain) -> dict[str, Any]:
-    from .render import chain_order
+    from .scenes import chain_order
 
     return {
         "names": list(chain.module_names),
@@ -94,7 +94,7 @@ def _clearances(chain: Chain, Q_rad: np.ndarray) -> dict[str, Any]:
     import numpy as np
 
     from ...model.kinematics import module_pairs, pair_clearances_m
-    from .render import closest_moving_pairs
+    from .scenes import closest_moving_pairs
 
     k, moving = closest_moving_pairs(chain, Q_rad)
     every = np.atleast_2d(pair_clearances_m(chain, Q_rad)).min(axis=1)
@@ -162,7 +162,7 @@ def page_data(
     import numpy as np
 
     from ...model.kinematics import module_poses
-    from ..attitude.physics import rotation_angle_deg
+    from ...model.rotations import rotation_angle_deg
 
     idx = page_samples(len(t_s))
     Q = np.asarray(q_rad, float)[idx]
@@ -230,7 +230,7 @@ def _texts(
 
 def plan_page_data(res: PlanResult) -> dict[str, Any]:
     """The page's data of a plan just made (what ``smsrs-plan plan`` writes into plan.html)."""
-    from .render import configuration_scene, trajectory_scene
+    from .scenes import configuration_scene, trajectory_scene
 
     tr, ff = res.trajectory, res.free_floating
     config = configuration_scene(res)
@@ -269,7 +269,7 @@ def _folder_targets(folder: Any, T_goal: np.ndarray) -> tuple[dict, bool]:
 
     from ...model.cases import load_case
     from ...model.files import InputError
-    from .render import targets_placed
+    from .scenes import targets_placed
 
     goal = folder.document.get("goal") or {}
     if goal.get("kind") != "case":
@@ -288,28 +288,21 @@ def _folder_targets(folder: Any, T_goal: np.ndarray) -> tuple[dict, bool]:
     return targets_placed(folder.chain, case, T_goal), case.error == "position"
 
 
-def folder_page_data(folder: Any) -> dict[str, Any]:
+def folder_page_data(folder: Any, p_base_m: Any) -> dict[str, Any]:
     """The page's data of a plan folder (a ``PlanFolder`` of
     :func:`smsrs_plan.sim.mujoco.read_plan_folder`: plan.json and trajectory.csv): the base's
-    attitude is trajectory.csv's quaternion, its position integrated again from the plan's start
-    pose along the samples (:func:`~smsrs_plan.planning.attitude.physics.base_poses`, the
-    planner's own integration)."""
+    attitude is trajectory.csv's quaternion, its position ``p_base_m`` (N, 3, m, Σ_I) the
+    caller's (``smsrs-plan view`` integrates it again from the plan's start pose with
+    :func:`~smsrs_plan.planning.attitude.physics.base_poses`, the planner's own integration,
+    so that this module loads no dynamics)."""
     import numpy as np
 
     from ...model.kinematics import module_poses
-    from ...model.rotations import quaternion_to_matrix
-    from ..attitude.physics import base_poses
+    from ...model.rotations import quaternion_to_matrix, rotation_angle_deg
 
     doc, chain = folder.document, folder.chain
     R = quaternion_to_matrix(folder.base_quaternion_wxyz)
-    p = base_poses(
-        chain,
-        folder.q_rad,
-        qd_rad_s=folder.qd_rad_s,
-        t_s=folder.t_s,
-        R0=folder.R_start,
-        p0_m=folder.p_start_m,
-    ).p_m
+    p = np.asarray(p_base_m, float)
     T_goal = np.tile(np.eye(4), (len(chain.modules), 1, 1))
     T_goal[:, :3, :3], T_goal[:, :3, 3] = R[-1], p[-1]
     targets, position_only = _folder_targets(folder, T_goal @ module_poses(chain, folder.q_rad[-1]))
@@ -319,8 +312,6 @@ def folder_page_data(folder: Any) -> dict[str, Any]:
         goal_R = None
     to_goal = None
     if goal_R is not None:
-        from ..attitude.physics import rotation_angle_deg
-
         G = np.asarray(goal_R, float)
         to_goal = np.array([rotation_angle_deg(G.T @ Rk) for Rk in R])
     return page_data(
