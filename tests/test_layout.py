@@ -246,8 +246,6 @@ MAX_FUNCTION_LINES = 80  # from the def line to the last line, docstring include
 # this list as those branches land): attsplit splits attitude/smooth.py, harden3 owns sim/ and
 # bench/, margins (issue 25) reworks the certifier of motion_check.py
 STILL_OVER = {
-    "smsrs_plan/planning/attitude/smooth.py:_attempt": "attsplit",
-    "smsrs_plan/planning/attitude/smooth.py:_Solver.run": "attsplit",
     "smsrs_plan/sim/mujoco.py:simulate_plan": "harden3",
 }
 
@@ -276,7 +274,6 @@ def test_no_function_is_longer_than_80_lines():
 def test_verbose_output_goes_through_logging():
     """No print outside the command line's own output (cli.py prints results; the rest logs)."""
     allowed = {"smsrs_plan/cli.py"}
-    allowed |= {"smsrs_plan/planning/attitude/smooth.py"}  # attsplit's: its verbose prints
     printing = {
         p.relative_to(ROOT).as_posix()
         for p in _sources()
