@@ -29,7 +29,13 @@ Surfaces (``--surfaces``, default all):
   plan whose straight segment collides, ik = ik case2, ik-quiet = ik case2 --method ipopt -q,
   bench, film = a plan with its animation, i.e. matplotlib);
 - ``api``: misuse of the Python API (solve_ik, plan, make_case, base_poses, load_chain) in
-  ``python -c``: the answer must be a TypeError or ValueError naming the argument.
+  ``python -c``: the answer must be a TypeError or ValueError naming the argument;
+- the third campaign's (issue 25; ``--surfaces third`` for all of them): ``cache``,
+  ``simulate``, ``memory``, ``bench_interrupt``, ``margins``, ``keep_small``, ``threads``,
+  ``determinism``, described in benchmarks/fuzz_third.py. They also count a death by a signal
+  (crash), a plannable input refused, a different answer (threads, determinism), an
+  interrupt answered late or followed by more lines, and build folders left behind; each of
+  their runs is listed in a table of its own (input, exit, seconds, what is wrong).
 
 Every run is ``python -m smsrs_plan ...`` (what the ``smsrs-plan`` script runs; for a checkout
 without ``smsrs_plan/__main__.py``, ``python -m smsrs_plan.cli``) in its own empty working
@@ -46,6 +52,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import contextlib
 import json
 import math
 import os
@@ -64,6 +71,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import fuzz_third  # noqa: E402
 from machine import describe_machine  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -83,6 +91,7 @@ SURFACES = (
     "scheduler",
     "interrupt",
     "api",
+    *fuzz_third.SURFACES,
 )
 HOSTILE = [
     10**400,
@@ -669,6 +678,21 @@ def _snapshot(folder: Path) -> set[str]:
     return {str(p.relative_to(folder)) for p in folder.rglob("*")} if folder.exists() else set()
 
 
+def _read_lines(stream, sink: list, t0: float) -> None:
+    """Collect ``stream``'s lines with the time each was read (s after ``t0``)."""
+    for raw in iter(stream.readline, b""):
+        sink.append((time.perf_counter() - t0, raw.decode("utf-8", "backslashreplace")))
+    stream.close()
+
+
+def _command(spec: dict, argv: list[str]) -> list[str]:
+    if "python" in spec:
+        return [sys.executable, "-c", spec["python"]]
+    if "python_cli" in spec:  # the command line started by code of the run's own
+        return [sys.executable, "-c", spec["python_cli"]]
+    return [*PROGRAM, *argv]
+
+
 def run(spec: dict, k: int, work: Path, env: dict, default_timeout: float, listeners: dict) -> dict:
     cwd = work / f"run{k}"
     cwd.mkdir()
@@ -683,7 +707,15 @@ def run(spec: dict, k: int, work: Path, env: dict, default_timeout: float, liste
             (cwd / "scheduler.json").write_text(json.dumps({"address": address}))
             address = str(cwd / "scheduler.json")
         argv = argv[:-1] + [address]
-    cmd = [sys.executable, "-c", spec["python"]] if "python" in spec else [*PROGRAM, *argv]
+    env = dict(env)
+    try:
+        if spec.get("prelude"):
+            spec["prelude"](cwd, env)
+    except fuzz_third.SkipRun as why:
+        return {"spec": spec, "argv": argv, "code": "skipped", "stdout": "", "stderr": str(why),
+                "stderr_lines": [], "elapsed_s": 0.0, "signalled_at_s": None, "new_files": [],
+                "cwd": cwd}  # fmt: skip
+    cmd = _command(spec, argv)
     timeout = spec.get("timeout") or default_timeout
     before = _snapshot(cwd)
     stdout_target, close_after = subprocess.PIPE, None
@@ -697,6 +729,7 @@ def run(spec: dict, k: int, work: Path, env: dict, default_timeout: float, liste
     elif spec.get("stdout") == "closed":
         cmd = ["/bin/sh", "-c", 'exec "$@" >&-', "sh", *cmd]
         stdout_target = subprocess.DEVNULL
+    limit = spec.get("rlimit_as")
     t0 = time.perf_counter()
     proc = subprocess.Popen(
         cmd,
@@ -705,7 +738,15 @@ def run(spec: dict, k: int, work: Path, env: dict, default_timeout: float, liste
         stdout=stdout_target,
         stderr=subprocess.PIPE,
         start_new_session=True,
+        preexec_fn=fuzz_third.limit_address_space(limit) if limit else None,
     )
+    out_lines: list = []
+    err_lines: list = []
+    readers = [threading.Thread(target=_read_lines, args=(proc.stderr, err_lines, t0))]
+    if proc.stdout is not None:
+        readers.append(threading.Thread(target=_read_lines, args=(proc.stdout, out_lines, t0)))
+    for reader in readers:
+        reader.start()
     signalled_at = None
     if spec.get("signal_at") is not None:
         try:
@@ -714,30 +755,43 @@ def run(spec: dict, k: int, work: Path, env: dict, default_timeout: float, liste
             signalled_at = time.perf_counter() - t0
             os.killpg(proc.pid, signal.SIGINT)
     try:
-        out, err = proc.communicate(timeout=timeout)
+        proc.wait(timeout=timeout - (time.perf_counter() - t0))
         code: int | str = proc.returncode
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
-        out, err = proc.communicate()
+        proc.wait()
         code = "hang"
     elapsed = time.perf_counter() - t0
+    left_running = False
+    for _ in range(20):  # a second for the group to go (a pool's workers, the drawers)
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        left_running = True
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)  # what the run left running
+    for reader in readers:
+        reader.join(30)
     if isinstance(close_after, int):
         os.close(close_after)
     elif close_after is not None:
         close_after.close()
-    out = (out or b"").decode("utf-8", "backslashreplace")
-    err = err.decode("utf-8", "backslashreplace")
     new = sorted(_snapshot(cwd) - before)
     return {
         "spec": spec,
         "argv": argv,
         "code": code,
-        "stdout": out,
-        "stderr": err,
+        "stdout": "".join(line for _, line in out_lines),
+        "stderr": "".join(line for _, line in err_lines),
+        "stderr_lines": err_lines,
         "elapsed_s": elapsed,
         "signalled_at_s": signalled_at,
         "new_files": new,
         "cwd": cwd,
+        "left_running": left_running,
     }
 
 
@@ -763,8 +817,16 @@ def judge(r: dict) -> list[str]:
     """What is wrong with one run (empty: nothing)."""
     spec, code, err = r["spec"], r["code"], r["stderr"]
     bad = []
+    if code == "skipped":
+        return []
+    if spec.get("post"):
+        bad += spec["post"](r)  # first: it also cleans up (a mount)
     if code == "hang":
-        return ["hang"]
+        return bad + ["hang"]
+    if spec["kind"] in fuzz_third.SURFACES:
+        bad += fuzz_third.judge_third(r)
+        if spec.get("answer"):
+            return bad
     if "Traceback (most recent call last)" in err or "Exception ignored" in err:
         bad.append("traceback")
     if spec["kind"] == "api":
@@ -780,7 +842,8 @@ def judge(r: dict) -> list[str]:
         elif spec["argument"] not in answer["message"]:
             bad.append("argument not named")
         return bad
-    if code == 70:
+    lines = [line for line in err.strip().splitlines() if not PROGRESS.match(line)]
+    if code == 70 and not (spec.get("memory_ok") and fuzz_third.memory_line_ok(r, lines)):
         bad.append("internal")
     if spec["kind"] == "interrupt" and code in (0, 1) and _ended_as_signalled(r):
         r["ended_before_signal"] = True
@@ -788,14 +851,14 @@ def judge(r: dict) -> list[str]:
     if code not in spec["expect"]:
         bad.append("wrong exit code")
     if code not in (0, 1):
-        lines = [line for line in err.strip().splitlines() if not PROGRESS.match(line)]
-        if spec["kind"] == "interrupt":  # what the run said before the signal stays said
+        interrupted = spec["kind"] in ("interrupt", "bench_interrupt")
+        if interrupted:  # what the run said before the signal stays said
             lines = [line for line in lines if not line.startswith("smsrs-plan: warning:")]
-        if len(lines) != 1 or (spec["kind"] == "interrupt" and lines[-1] != INTERRUPTED):
+        if len(lines) != 1 or (interrupted and lines[-1] != INTERRUPTED):
             bad.append("not one line")
         if r["new_files"]:
             bad.append("written on failure")
-        if spec["kind"] == "interrupt" and r["stdout"]:
+        if interrupted and r["stdout"]:
             bad.append("written on failure")
     if spec.get("quiet_stderr") and any(
         not line.startswith("smsrs-plan:") for line in err.splitlines()
@@ -850,6 +913,9 @@ def main() -> None:
     n_runs = args.runs if args.runs is not None else (40 if args.quick else 160)
     n_int = args.interrupts if args.interrupts is not None else (4 if args.quick else 16)
     surfaces = [s.strip() for s in args.surfaces.split(",") if s.strip()]
+    if "third" in surfaces:  # the third campaign's surfaces (issue 25)
+        at = surfaces.index("third")
+        surfaces[at : at + 1] = [s for s in fuzz_third.SURFACES if s not in surfaces]
     unknown = set(surfaces) - set(SURFACES)
     if unknown:
         parser.error(f"unknown surfaces {sorted(unknown)}; choose from {', '.join(SURFACES)}")
@@ -885,13 +951,23 @@ def main() -> None:
         for kind in surfaces:
             if kind in ("stdout", "scheduler", "interrupt", "api"):
                 specs += fixed_runs(kind, rng, work, twenty, n_int, commands)
+        third = [s for s in surfaces if s in fuzz_third.SURFACES]
+        if third:
+            fuzz_third.PROGRAM_OF[0] = list(PROGRAM)
+            ready = {"twenty": twenty}
+            if {"cache", "simulate"} & set(third):
+                ready = fuzz_third.prepare(work, env, PROGRAM, twenty)
+            specs += fuzz_third.third_runs(third, ready, work, DATA, rng)
         order = list(range(len(specs)))
-        with ThreadPoolExecutor(args.jobs) as pool:
-            results = list(
-                pool.map(lambda k: run(specs[k], k, work, env, args.timeout, listeners), order)
-            )
-        for r in results:
-            r["bad"] = judge(r)
+        try:
+            with ThreadPoolExecutor(args.jobs) as pool:
+                results = list(
+                    pool.map(lambda k: run(specs[k], k, work, env, args.timeout, listeners), order)
+                )
+            for r in results:
+                r["bad"] = judge(r)
+        finally:
+            fuzz_third.unmount_all(work)  # the tmpfs mounts of the cache surface
         for listener in listeners.values():
             listener.close()
         report(results, args, time.perf_counter() - t0)
@@ -908,6 +984,8 @@ def main() -> None:
                             "stderr": r["stderr"][-400:],
                             "stdout": r["stdout"][-400:],
                             "signalled_at_s": r["signalled_at_s"],
+                            "label": r["spec"].get("label"),
+                            "note": r.get("note"),
                         }
                         for r in results
                     ],
@@ -929,6 +1007,12 @@ KINDS_OF_BAD = (
     "misuse accepted",
     "argument not named",
     "not quiet",
+    "crash",
+    "refused",
+    "wrong answer",
+    "slow",
+    "said after interrupt",
+    "left behind",
 )
 
 
@@ -981,6 +1065,20 @@ def report(results: list[dict], args, elapsed_s: float) -> None:
                 else ""
             )
         )
+    third = [r for r in results if r["spec"]["kind"] in fuzz_third.SURFACES]
+    if third:
+        print("| surface | input | exit | s | what is wrong |")
+        print("|---|---|---|---|---|")
+        for r in third:
+            what = ", ".join(dict.fromkeys(r["bad"])) or "-"
+            if r.get("note"):
+                what += f" ({r['note']})"
+            if r["code"] == "skipped":
+                what = r["stderr"]
+            print(
+                f"| {r['spec']['kind']} | {r['spec']['label']} | {r['code']} | "
+                f"{r['elapsed_s']:.1f} | {what} |"
+            )
     slowest = max(results, key=lambda r: r["elapsed_s"])
     print(f"slowest run {slowest['elapsed_s']:.1f} s ({slowest['spec']['kind']})")
     shown = collections.Counter()
