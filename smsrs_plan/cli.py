@@ -188,9 +188,12 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from .sim.mujoco import describe_simulation, simulate_plan
+    from .sim.mujoco import EngineMissing, describe_simulation, simulate_plan
 
-    rep = simulate_plan(args.plan_dir)
+    try:
+        rep = simulate_plan(args.plan_dir)
+    except EngineMissing as err:  # an optional extra not installed: exit 2, one line
+        raise InputError("simulate", None, err.problem) from None
     if args.json:
         print(json.dumps(rep.to_json_dict(), indent=2))
     else:

@@ -73,13 +73,20 @@ class InputError(ValueError):
         super().__init__(printable(f"{where}: {problem}"))
 
 
-def read_bytes(path: str | os.PathLike, kind: str | None = None) -> bytes:
+def read_bytes(
+    path: str | os.PathLike,
+    kind: str | None = None,
+    *,
+    max_bytes: int | None = None,
+    what: str | None = None,
+) -> bytes:
     """The bytes of the regular file ``path``, at most ``bounds.INPUT_MAX_BYTES[kind]`` of them
-    (``kind`` None: the largest bound). A larger file is refused by its size before it is read,
-    and none is read past the bound (one that grows, or reports no size); a FIFO, a device or a
+    (``kind`` None: the largest bound; ``max_bytes``: this bound instead, for a file described
+    as ``what`` in the message). A larger file is refused by its size before it is read, and
+    none is read past the bound (one that grows, or reports no size); a FIFO, a device or a
     folder is refused without waiting on it. Errors: InputError naming the file."""
     path = Path(path)
-    limit = _input_limit(kind)
+    limit = _input_limit(kind) if max_bytes is None else max_bytes
     try:
         # O_NONBLOCK: a FIFO in the file's place is refused below instead of waiting for a writer
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
@@ -88,7 +95,7 @@ def read_bytes(path: str | os.PathLike, kind: str | None = None) -> bytes:
             if not stat.S_ISREG(st.st_mode):
                 raise InputError(path, None, "is not a regular file")
             if st.st_size > limit:
-                raise InputError(path, None, _too_large(st.st_size, limit, kind))
+                raise InputError(path, None, _too_large(st.st_size, limit, kind, what=what))
             raw = fh.read(limit + 1)
     except FileNotFoundError:
         raise InputError(path, None, "no such file") from None
@@ -97,7 +104,7 @@ def read_bytes(path: str | os.PathLike, kind: str | None = None) -> bytes:
     except OSError as err:
         raise InputError(path, None, f"cannot be read ({err.strerror or err})") from None
     if len(raw) > limit:
-        raise InputError(path, None, _too_large(len(raw), limit, kind, at_least=True))
+        raise InputError(path, None, _too_large(len(raw), limit, kind, at_least=True, what=what))
     return raw
 
 
@@ -141,8 +148,10 @@ def _input_limit(kind: str | None) -> int:
     return bounds.INPUT_MAX_BYTES[kind]
 
 
-def _too_large(size: int, limit: int, kind: str | None, *, at_least: bool = False) -> str:
-    what = _KIND_TEXT.get(kind, "an input file") if kind else "an input file"
+def _too_large(
+    size: int, limit: int, kind: str | None, *, at_least: bool = False, what: str | None = None
+) -> str:
+    what = what or (_KIND_TEXT.get(kind, "an input file") if kind else "an input file")
     more = "more than " if at_least else ""
     return f"holds {more}{size} bytes, more than the {limit} bytes of {what} this planner reads"
 

@@ -45,7 +45,14 @@ from ..model import bounds
 from ..model.cases import project_rotation
 from ..model.chain import Chain, load_chain
 from ..model.dynamics import mass_properties
-from ..model.files import Fields, InputError, document_kind, read_document, resolve_file
+from ..model.files import (
+    Fields,
+    InputError,
+    document_kind,
+    read_bytes,
+    read_document,
+    resolve_file,
+)
 from ..model.result import Result
 from ..model.rotations import rotation_angle_deg
 from . import ATTITUDE_TOL_DEG, POSITION_TOL_M, TRACKING_TOL_DEG
@@ -56,6 +63,8 @@ __all__ = [
     "TRACKING_TOL_DEG",
     "MAX_STEP_S",
     "TRACKING_RATE_RAD_S",
+    "CSV_CELL_MAX_BYTES",
+    "EngineMissing",
     "PlanFolder",
     "SimulationReport",
     "read_plan_folder",
@@ -68,11 +77,21 @@ MAX_STEP_S = 0.01  # RK4 step at most (s): the largest that divides the sample p
 TRACKING_RATE_RAD_S = 10.0  # K_p = w², K_d = 2w: the joint error decays at 10 rad/s
 
 
+class EngineMissing(ImportError):
+    """MuJoCo cannot be imported (the optional extra ``smsrs-plan[sim]`` is not installed);
+    ``problem`` says so (the command line prints it in one line and exits 2)."""
+
+    def __init__(self, problem: str):
+        self.problem = problem
+        super().__init__(f"simulate {problem}")
+
+
 def _mujoco():
     try:
         import mujoco
-    except ImportError:  # an optional extra: say how to get it
-        raise ImportError("simulate needs MuJoCo: pip install 'smsrs-plan[sim]'") from None
+    except ImportError as err:  # an optional extra: say how to get it
+        why = "it is not installed" if err.name == "mujoco" else f"import mujoco failed: {err}"
+        raise EngineMissing(f"needs MuJoCo ({why}): pip install 'smsrs-plan[sim]'") from None
     return mujoco
 
 
@@ -149,16 +168,31 @@ def _csv_header(chain: Chain) -> list[str]:
     )
 
 
+CSV_CELL_MAX_BYTES = 25  # a value of trajectory.csv and its comma: repr(float) is at most 24
+
+
+def _csv_text(path: Path, chain: Chain, samples: int) -> tuple[list[str], str]:
+    """trajectory.csv's header cells and body, read as every input is (files.read_bytes: a
+    regular file, never past the size ``samples`` rows of the plan's columns can take)."""
+    want = _csv_header(chain)
+    line = len(want) * CSV_CELL_MAX_BYTES + 1
+    limit = len(",".join(want)) + 2 + samples * line
+    if not os.path.lexists(path):
+        raise InputError(path, None, "no such file: the folder is not a plan folder")
+    raw = read_bytes(
+        path, max_bytes=limit, what=f"a trajectory.csv of {samples} samples on {chain.name}"
+    )
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(path, None, "is not UTF-8 text") from None
+    header, _, body = text.partition("\n")
+    return header.rstrip("\r").split(","), body
+
+
 def _read_trajectory(path: Path, chain: Chain, samples: int, dt_s: float) -> np.ndarray:
     """trajectory.csv as a (samples x columns) array, every column and value checked."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            header = fh.readline().rstrip("\r\n").split(",")
-            body = fh.read()
-    except FileNotFoundError:
-        raise InputError(path, None, "no such file: the folder is not a plan folder") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(path, None, f"cannot be read ({getattr(err, 'strerror', err)})") from None
+    header, body = _csv_text(path, chain, samples)
     want = _csv_header(chain)
     if header != want:
         bad = next((i for i, (a, b) in enumerate(zip(header, want)) if a != b), None)
@@ -208,9 +242,9 @@ def read_plan_folder(plan_dir: str | os.PathLike) -> PlanFolder:
         what = "no such folder" if not folder.exists() else "is not a folder"
         raise InputError(folder, None, f"{what} (a plan folder written by smsrs-plan plan)")
     path = folder / "plan.json"
-    if not path.is_file():
+    if not os.path.lexists(path):
         raise InputError(path, None, "no such file: the folder is not a plan folder")
-    doc = read_document(path)
+    doc = read_document(path, "plan")
     if document_kind(doc) != "plan":
         raise InputError(path, None, "is not a plan's plan.json (no goal.q_deg and joint_names)")
     top = Fields(path, doc)
@@ -350,160 +384,185 @@ def _quat_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 # --- the replay --------------------------------------------------------------------------------
 
 
-def simulate_plan(
-    plan_dir: str | os.PathLike, *, max_step_s: float = MAX_STEP_S
-) -> SimulationReport:
-    """Replay the plan of ``plan_dir`` in MuJoCo (see the module docstring) and compare."""
-    if not (isinstance(max_step_s, (int, float)) and 1e-5 <= max_step_s <= 1.0):
-        raise ValueError(f"max_step_s must be within 1e-5 .. 1 s, not {max_step_s!r}")
-    mj = _mujoco()
-    t0 = time.perf_counter()
-    plan = read_plan_folder(plan_dir)
-    chain = plan.chain
-    dt = plan.dt_s
-    n_sub = max(1, math.ceil(dt / max_step_s - 1e-9))
-    step = dt / n_sub
-    model, bq, b, jq, jv = mujoco_model(chain, step_s=step)
-    data = mj.MjData(model)
+def _reference(plan: PlanFolder, dt: float) -> QuinticReference:
+    """The joints' reference motion through the plan's samples."""
     if plan.t_s.size > 1:
-        ref = QuinticReference(plan.t_s, plan.q_rad, plan.qd_rad_s, plan.qdd_rad_s2)
-    else:  # a plan that does not move (start = goal): one sample, at rest
-        rest = np.zeros((2, chain.n_joints))
-        ref = QuinticReference(plan.t_s[0] + np.array([0.0, dt]), plan.q_rad[[0, 0]], rest, rest)
-    kp, kd = TRACKING_RATE_RAD_S**2, 2 * TRACKING_RATE_RAD_S
-    M = np.zeros((model.nv, model.nv))
-    root = model.body(next(m.name for m in chain.modules if m.side == "base")).id
+        return QuinticReference(plan.t_s, plan.q_rad, plan.qd_rad_s, plan.qdd_rad_s2)
+    rest = np.zeros((2, plan.chain.n_joints))  # a plan that does not move (start = goal)
+    return QuinticReference(plan.t_s[0] + np.array([0.0, dt]), plan.q_rad[[0, 0]], rest, rest)
 
-    if not (np.array_equal(b, np.arange(6)) and np.array_equal(jv, np.arange(6, model.nv))):
-        raise RuntimeError(
-            "the MuJoCo model's degrees of freedom are not the free joint's, then the joints'"
-        )
-    Mbb, Mbj, Mjb, Mjj = M[:6, :6], M[:6, 6:], M[6:, :6], M[6:, 6:]  # views of M
-    chol = np.zeros((6, 6))
-    a_b = np.zeros(6)
 
-    raised: list[BaseException] = []  # MuJoCo swallows what its callback raises (a Ctrl-C)
+class _Replay:
+    """MuJoCo's model and data of a plan, the computed-torque control (the module docstring)
+    and the start state: the plan's base pose and first sample, the base velocity of zero
+    momentum."""
 
-    def control(m, d) -> None:
+    def __init__(self, mj, plan: PlanFolder, step_s: float):
+        self.mj, self.plan = mj, plan
+        self.model, self.bq, self.b, self.jq, jv = mujoco_model(plan.chain, step_s=step_s)
+        model = self.model
+        if not (
+            np.array_equal(self.b, np.arange(6)) and np.array_equal(jv, np.arange(6, model.nv))
+        ):
+            raise RuntimeError(
+                "the MuJoCo model's degrees of freedom are not the free joint's, then the joints'"
+            )
+        self.data = mj.MjData(model)
+        self.ref = _reference(plan, plan.dt_s)
+        self.M = np.zeros((model.nv, model.nv))
+        self.chol = np.zeros((6, 6))
+        self.a_b = np.zeros(6)
+        self.raised: list[BaseException] = []  # MuJoCo swallows what its callback raises
+        base = next(m.name for m in plan.chain.modules if m.side == "base")
+        self.root = model.body(base).id
+        data = self.data
+        data.time = float(plan.t_s[0])
+        data.qpos[self.bq[:3]] = plan.p_start_m
+        quat = np.zeros(4)
+        mj.mju_mat2Quat(quat, plan.R_start.ravel())
+        data.qpos[self.bq[3:]] = quat
+        data.qpos[self.jq] = plan.q_rad[0]
+        data.qvel[jv] = plan.qd_rad_s[0]
+        mj.mj_forward(model, data)
+        mj.mj_fullM(model, data, self.M)
+        self.M_views = (self.M[:6, :6], self.M[:6, 6:], self.M[6:, :6], self.M[6:, 6:])
+        data.qvel[:6] = np.linalg.solve(self.M_views[0], -self.M_views[1] @ data.qvel[6:])
+
+    def control(self, m, d) -> None:
+        """MuJoCo's control callback: the joints' acceleration asked for, then the base's with
+        zero force on the free joint, and the motors' torques of both."""
         try:
-            # the joints' acceleration asked for, then the base's with zero force on the free joint
-            q_ref, v_ref, a_ref = ref(d.time)
-            a = a_ref + kd * (v_ref - d.qvel[6:]) + kp * (q_ref - d.qpos[jq])
-            mj.mj_fullM(m, d, M)
+            kp, kd = TRACKING_RATE_RAD_S**2, 2 * TRACKING_RATE_RAD_S
+            q_ref, v_ref, a_ref = self.ref(d.time)
+            a = a_ref + kd * (v_ref - d.qvel[6:]) + kp * (q_ref - d.qpos[self.jq])
+            self.mj.mj_fullM(m, d, self.M)
+            Mbb, Mbj, Mjb, Mjj = self.M_views
             c = d.qfrc_bias
-            chol[:] = Mbb
-            mj.mju_cholFactor(chol, 0.0)
-            mj.mju_cholSolve(a_b, chol, -(c[:6] + Mbj @ a))
-            d.ctrl[:] = Mjb @ a_b + Mjj @ a + c[6:]
+            self.chol[:] = Mbb
+            self.mj.mju_cholFactor(self.chol, 0.0)
+            self.mj.mju_cholSolve(self.a_b, self.chol, -(c[:6] + Mbj @ a))
+            d.ctrl[:] = Mjb @ self.a_b + Mjj @ a + c[6:]
         except BaseException as err:
-            raised.append(err)
+            self.raised.append(err)
 
-    # the start: the plan's base pose and first sample, the base's velocity of zero momentum
-    data.time = float(plan.t_s[0])
-    data.qpos[bq[:3]] = plan.p_start_m
-    quat = np.zeros(4)
-    mj.mju_mat2Quat(quat, plan.R_start.ravel())
-    data.qpos[bq[3:]] = quat
-    data.qpos[jq] = plan.q_rad[0]
-    data.qvel[jv] = plan.qd_rad_s[0]
-    mj.mj_forward(model, data)
-    mj.mj_fullM(model, data, M)
-    data.qvel[:6] = np.linalg.solve(Mbb, -Mbj @ data.qvel[6:])
-
-    K = plan.t_s.size
-    q_sim = np.empty((K, chain.n_joints))
-    quat_sim = np.empty((K, 4))
-    p_sim = np.empty((K, 3))
-    P = np.empty(K)
-    L = np.empty(K)
-    com = np.empty((K, 3))
-    torque = np.zeros(K)
-    base_force = np.zeros(K)
-    previous = mj.get_mjcb_control()
-    mj.set_mjcb_control(control)
-    try:
-        for k in range(K):
-            if k:
-                for _ in range(n_sub):
+    def run(self, n_sub: int) -> dict[str, np.ndarray]:
+        """Step through the plan's samples (``n_sub`` RK4 steps each); what is measured at each."""
+        mj, model, data = self.mj, self.model, self.data
+        K, n = self.plan.t_s.size, self.plan.chain.n_joints
+        out = {key: np.empty((K, width)) for key, width in (("q", n), ("quat", 4), ("p", 3))}
+        out |= {key: np.zeros(K) for key in ("P", "L", "torque", "base_force")}
+        out["com"] = np.empty((K, 3))
+        previous = mj.get_mjcb_control()
+        mj.set_mjcb_control(self.control)
+        try:
+            for k in range(K):
+                for _ in range(n_sub if k else 0):
                     mj.mj_step(model, data)
-            # mj_step leaves the derived quantities of the state before its last step
-            mj.mj_forward(model, data)
-            if raised:
-                raise raised[0]
-            mj.mj_subtreeVel(model, data)
-            q_sim[k] = data.qpos[jq]
-            p_sim[k] = data.qpos[bq[:3]]
-            quat_sim[k] = data.qpos[bq[3:]]
-            P[k] = np.linalg.norm(data.subtree_linvel[root]) * model.body_subtreemass[root]
-            L[k] = np.linalg.norm(data.subtree_angmom[root])
-            com[k] = data.subtree_com[root]
-            torque[k] = np.abs(data.actuator_force).max()
-            base_force[k] = np.abs(data.qfrc_actuator[b]).max() + np.abs(data.qfrc_applied).max()
-            base_force[k] += np.abs(data.xfrc_applied).max()
-    finally:
-        mj.set_mjcb_control(previous)
-    quat_sim /= np.linalg.norm(quat_sim, axis=1)[:, None]
+                mj.mj_forward(model, data)  # mj_step leaves the quantities of the state before
+                if self.raised:
+                    raise self.raised[0]
+                self._measure(out, k)
+        finally:
+            mj.set_mjcb_control(previous)
+        out["quat"] /= np.linalg.norm(out["quat"], axis=1)[:, None]
+        return out
+
+    def _measure(self, out: dict[str, np.ndarray], k: int) -> None:
+        model, data, root, b = self.model, self.data, self.root, self.b
+        self.mj.mj_subtreeVel(model, data)
+        out["q"][k] = data.qpos[self.jq]
+        out["p"][k] = data.qpos[self.bq[:3]]
+        out["quat"][k] = data.qpos[self.bq[3:]]
+        out["P"][k] = np.linalg.norm(data.subtree_linvel[root]) * model.body_subtreemass[root]
+        out["L"][k] = np.linalg.norm(data.subtree_angmom[root])
+        out["com"][k] = data.subtree_com[root]
+        out["torque"][k] = np.abs(data.actuator_force).max()
+        out["base_force"][k] = (
+            np.abs(data.qfrc_actuator[b]).max() + np.abs(data.qfrc_applied).max()
+        ) + np.abs(data.xfrc_applied).max()
+
+
+def _errors(mj, plan: PlanFolder, out: dict[str, np.ndarray]) -> dict:
+    """The replay against the plan: attitude, position and joint errors."""
     flat = np.zeros(9)
-    mj.mju_quat2Mat(flat, quat_sim[-1])
+    mj.mju_quat2Mat(flat, out["quat"][-1])
     R_end = flat.reshape(3, 3)
-    attitude_final = rotation_angle_deg(plan.R_final.T @ R_end)
-    attitude_along = _quat_angle_deg(quat_sim, plan.base_quaternion_wxyz)
-    position_final = float(np.linalg.norm(p_sim[-1] - plan.p_final_m))
-    tracking = np.degrees(np.abs(q_sim - plan.q_rad))
-    final_error = float(np.degrees(np.abs(q_sim[-1] - plan.q_goal_rad)).max())
+    return {
+        "R_end": R_end,
+        "attitude_final": rotation_angle_deg(plan.R_final.T @ R_end),
+        "attitude_along": _quat_angle_deg(out["quat"], plan.base_quaternion_wxyz),
+        "position_final": float(np.linalg.norm(out["p"][-1] - plan.p_final_m)),
+        "tracking": np.degrees(np.abs(out["q"] - plan.q_rad)),
+        "final_error": float(np.degrees(np.abs(out["q"][-1] - plan.q_goal_rad)).max()),
+    }
+
+
+def _failures(plan: PlanFolder, e: dict) -> list[str]:
+    """One line per tolerance the replay exceeds."""
     failures = []
-    if not attitude_final <= ATTITUDE_TOL_DEG:
+    if not e["attitude_final"] <= ATTITUDE_TOL_DEG:
         failures.append(
-            f"final base attitude {attitude_final:.3g} deg from plan.json's "
+            f"final base attitude {e['attitude_final']:.3g} deg from plan.json's "
             f"free_floating.base_rotation_final (tolerance {ATTITUDE_TOL_DEG:g} deg)"
         )
-    if not attitude_along.max() <= ATTITUDE_TOL_DEG:
-        k = int(np.argmax(attitude_along))
+    along = e["attitude_along"]
+    if not along.max() <= ATTITUDE_TOL_DEG:
+        k = int(np.argmax(along))
         failures.append(
-            f"base attitude {attitude_along[k]:.3g} deg from trajectory.csv's at t = "
+            f"base attitude {along[k]:.3g} deg from trajectory.csv's at t = "
             f"{plan.t_s[k]:g} s (tolerance {ATTITUDE_TOL_DEG:g} deg)"
         )
-    if not position_final <= POSITION_TOL_M:
+    if not e["position_final"] <= POSITION_TOL_M:
         failures.append(
-            f"final base position {position_final * 1e3:.3g} mm from plan.json's "
+            f"final base position {e['position_final'] * 1e3:.3g} mm from plan.json's "
             f"free_floating.base_position_final_m (tolerance {POSITION_TOL_M * 1e3:g} mm)"
         )
+    tracking = e["tracking"]
     if not tracking.max() <= TRACKING_TOL_DEG:
         k, j = (int(i) for i in np.unravel_index(int(np.argmax(tracking)), tracking.shape))
         failures.append(
-            f"joint {chain.joint_names[j]} {tracking[k, j]:.3g} deg off trajectory.csv at t = "
-            f"{plan.t_s[k]:g} s (tolerance {TRACKING_TOL_DEG:g} deg)"
+            f"joint {plan.chain.joint_names[j]} {tracking[k, j]:.3g} deg off trajectory.csv at "
+            f"t = {plan.t_s[k]:g} s (tolerance {TRACKING_TOL_DEG:g} deg)"
         )
-    if not final_error <= TRACKING_TOL_DEG:
+    if not e["final_error"] <= TRACKING_TOL_DEG:
         failures.append(
-            f"the joints end {final_error:.3g} deg from plan.json's goal.q_deg "
+            f"the joints end {e['final_error']:.3g} deg from plan.json's goal.q_deg "
             f"(tolerance {TRACKING_TOL_DEG:g} deg)"
         )
+    return failures
+
+
+def _report(
+    mj, plan: PlanFolder, out: dict[str, np.ndarray], e: dict, step: float, n_sub: int
+) -> SimulationReport:
+    failures = _failures(plan, e)
     ff = plan.document["free_floating"]
+    com = out["com"]
+    kp, kd = TRACKING_RATE_RAD_S**2, 2 * TRACKING_RATE_RAD_S
     return SimulationReport(
         plan_dir=str(plan.path),
-        chain=chain.name,
+        chain=plan.chain.name,
         engine=f"MuJoCo {mj.__version__}",
         base_attitude=ff.get("base_attitude"),
         success=not failures,
         message="agrees with the plan" if not failures else "; ".join(failures),
         failures=failures,
-        base_attitude_error_final_deg=attitude_final,
-        base_attitude_error_max_deg=float(attitude_along.max()),
-        base_position_error_final_m=position_final,
-        joint_tracking_error_max_deg=float(tracking.max()),
-        joint_error_final_deg=final_error,
-        base_attitude_change_deg=rotation_angle_deg(plan.R_start.T @ R_end),
+        base_attitude_error_final_deg=e["attitude_final"],
+        base_attitude_error_max_deg=float(e["attitude_along"].max()),
+        base_position_error_final_m=e["position_final"],
+        joint_tracking_error_max_deg=float(e["tracking"].max()),
+        joint_error_final_deg=e["final_error"],
+        base_attitude_change_deg=rotation_angle_deg(plan.R_start.T @ e["R_end"]),
         planned_base_attitude_change_deg=rotation_angle_deg(plan.R_start.T @ plan.R_final),
-        base_position_change_m=float(np.linalg.norm(p_sim[-1] - p_sim[0])),
+        base_position_change_m=float(np.linalg.norm(out["p"][-1] - out["p"][0])),
         momentum={
-            "linear_max_N_s": float(P.max()),
-            "angular_max_N_m_s": float(L.max()),
+            "linear_max_N_s": float(out["P"].max()),
+            "angular_max_N_m_s": float(out["L"].max()),
             "planned_hold_momentum_peak_N_m_s": ff.get("hold_momentum_peak_N_m_s"),
             "com_drift_m": float(np.linalg.norm(com - com[0], axis=1).max()),
-            "external_force_max": float(base_force.max()),
+            "external_force_max": float(out["base_force"].max()),
         },
-        peak_joint_torque_N_m=float(torque.max()),
+        peak_joint_torque_N_m=float(out["torque"].max()),
         tolerances={
             "attitude_deg": ATTITUDE_TOL_DEG,
             "position_m": POSITION_TOL_M,
@@ -512,17 +571,36 @@ def simulate_plan(
         replay={
             "integrator": "RK4",
             "step_s": step,
-            "steps": int(n_sub * (K - 1)),
+            "steps": int(n_sub * (plan.t_s.size - 1)),
             "duration_s": float(plan.t_s[-1] - plan.t_s[0]),
             "tracking": "computed torque from MuJoCo's mass matrix and bias forces (zero force "
             f"on the free joint), K_p = {kp:g} s^-2, K_d = {kd:g} s^-1, reference: quintic "
             "Hermite through the samples' q, qd, qdd",
-            "forces": "24 joint motors only: zero gravity, no contacts or constraints, no applied "
-            "forces".replace("24", str(chain.n_joints)),
+            "forces": f"{plan.chain.n_joints} joint motors only: zero gravity, no contacts or "
+            "constraints, no applied forces",
             "frame_links_mass_kg": MUJOCO_BOUND_MASS_KG,
         },
-        time_s=time.perf_counter() - t0,
     )
+
+
+def simulate_plan(
+    plan_dir: str | os.PathLike, *, max_step_s: float = MAX_STEP_S
+) -> SimulationReport:
+    """Replay the plan of ``plan_dir`` in MuJoCo (see the module docstring) and compare.
+
+    Errors: :class:`EngineMissing` (an ImportError) without MuJoCo; InputError for a folder that
+    is not a plan (one line naming the file and the field)."""
+    if not (isinstance(max_step_s, (int, float)) and 1e-5 <= max_step_s <= 1.0):
+        raise ValueError(f"max_step_s must be within 1e-5 .. 1 s, not {max_step_s!r}")
+    mj = _mujoco()
+    t0 = time.perf_counter()
+    plan = read_plan_folder(plan_dir)
+    n_sub = max(1, math.ceil(plan.dt_s / max_step_s - 1e-9))
+    step = plan.dt_s / n_sub
+    out = _Replay(mj, plan, step).run(n_sub)
+    rep = _report(mj, plan, out, _errors(mj, plan, out), step, n_sub)
+    rep["time_s"] = time.perf_counter() - t0
+    return rep
 
 
 def describe_simulation(rep: SimulationReport) -> str:

@@ -9,7 +9,10 @@ writes them (without the figures, which simulate does not read).
 
 import json
 import math
+import os
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -176,3 +179,73 @@ def test_a_plan_that_does_not_move_agrees(tmp_path, capsys):
     assert json.loads((folder / "plan.json").read_text())["samples"] == 1
     assert cli.main(["simulate", str(folder)]) == 0
     assert "agrees with the plan" in capsys.readouterr().out
+
+
+def _fifo(path):
+    path.unlink()
+    os.mkfifo(path)
+
+
+def _sparse_6_gib(path):
+    with open(path, "r+b") as fh:
+        fh.truncate(6 << 30)  # a hole: no disk, but read whole it was a MemoryError
+
+
+def _zero_link(path):
+    path.unlink()
+    path.symlink_to("/dev/zero")
+
+
+def _folder(path):
+    path.unlink()
+    path.mkdir()
+
+
+def _rows_times(k):
+    def spoil(path):
+        lines = path.read_text().splitlines()
+        path.write_text("\n".join(lines + lines[1:] * (k - 1)) + "\n")
+
+    return spoil
+
+
+@pytest.mark.parametrize(
+    "name, spoil, named",
+    [
+        ("trajectory.csv", _fifo, "trajectory.csv: is not a regular file"),
+        ("plan.json", _fifo, "plan.json: is not a regular file"),
+        ("trajectory.csv", _sparse_6_gib, "trajectory.csv: holds 6442450944 bytes, more than"),
+        ("plan.json", _sparse_6_gib, "plan.json: holds 6442450944 bytes, more than the 67108864"),
+        ("trajectory.csv", _zero_link, "trajectory.csv: is not a regular file"),
+        ("trajectory.csv", _folder, "trajectory.csv: is a folder, not a file"),
+        ("trajectory.csv", _rows_times(30), "bytes of a trajectory.csv of"),
+        ("trajectory.csv", _rows_times(2), "rows of samples, but plan.json says samples"),
+    ],
+)
+def test_simulate_reads_its_inputs_as_every_input_is_read(free_plan, tmp_path, name, spoil, named):
+    """trajectory.csv and plan.json under the size bounds and special-file rules of every input
+    (design §8): a FIFO hung, a 6 GiB sparse file was read whole. A process of its own, so that a
+    hang is a failure (the deadline), not a stuck test session."""
+    bad = shutil.copytree(free_plan, tmp_path / "bad")
+    spoil(bad / name)
+    done = subprocess.run(
+        [sys.executable, "-m", "smsrs_plan", "simulate", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    err = done.stderr.strip()
+    assert done.returncode == 2 and named in err and len(err.splitlines()) == 1, err
+
+
+def test_trajectory_csv_bound_is_what_the_plan_samples_can_take(free_plan):
+    """The bound on trajectory.csv: its header and, per sample of plan.json, every column at the
+    longest repr of a float (24 characters) and its comma; the planner's own file is well within."""
+    from smsrs_plan.sim.mujoco import CSV_CELL_MAX_BYTES
+
+    assert max(len(repr(v)) for v in (-1.2345678901234567e-100, -2.2250738585072014e-308)) < 25
+    assert CSV_CELL_MAX_BYTES == 25
+    doc = json.loads((free_plan / "plan.json").read_text())
+    columns = len((free_plan / "trajectory.csv").read_text().splitlines()[0].split(","))
+    size = (free_plan / "trajectory.csv").stat().st_size
+    assert size < doc["samples"] * columns * CSV_CELL_MAX_BYTES / 1.2
