@@ -31,7 +31,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import NoReturn, TextIO
 
-from . import interrupts, sim
+from . import interrupts, memory, sim
 from .model import bounds
 from .model.files import InputError, printable
 from .writing import OutputError
@@ -749,6 +749,7 @@ def run() -> None:
     that a library's own ``PyRun_*`` call swallowed (OMPL's bindings, during an import) would
     turn a normal exit into a death by SIGINT (CPython's ``_Py_UnhandledKeyboardInterrupt``)."""
     argv = sys.argv[1:]
+    memory.one_blas_thread()  # before numpy loads: see smsrs_plan/memory.py
     try:
         code = main(argv)
     finally:
@@ -775,6 +776,7 @@ def _main(argv: list[str] | None) -> int:
         warnings.simplefilter("always")
         _configure_logging(args, err_stream)
         try:
+            _prepare_memory(args)
             code = args.run(args)
             interrupts.check()  # swallowed on the way (by IPOPT, a callback): the run is void
         except (KeyboardInterrupt, Exception) as err:
@@ -783,6 +785,24 @@ def _main(argv: list[str] | None) -> int:
         interrupts.settle()
         _flush_warnings(caught, args, err_stream)
         return code
+
+
+_COMPUTING = ("ik", "plan", "bench", "simulate")  # the commands that load numpy's BLAS
+
+
+def _prepare_memory(args: argparse.Namespace) -> None:
+    """Before a command computes, the work buffers of the BLAS libraries it will use are
+    allocated (:func:`memory.warm_blas`): memory too short for them is a MemoryError now, not
+    an exit 1 from inside OpenBLAS later. A plan whose base attitude is kept or targeted
+    imports scipy.linalg for that (its smooth path does anyway)."""
+    if args.command not in _COMPUTING:
+        return
+    import numpy  # noqa: F401 (the command loads it anyway)
+
+    if args.command == "plan" and getattr(args, "base_attitude", "free") != "free":
+        import scipy.linalg  # noqa: F401
+
+    memory.warm_blas()
 
 
 def _failure(
@@ -799,10 +819,16 @@ def _failure(
     if isinstance(err, OutputError):
         _say(stream, f"smsrs-plan: cannot write output: {_one_line(err)}")
         return EXIT_OUTPUT
-    # a bug, not the user's input: say so in one line
+    # a bug, not the user's input (or memory ran out): say so in one line
     if args.verbose and stream is not None:
         traceback.print_exception(err, file=stream)
     hint = "" if args.verbose else " (run with --verbose for the traceback)"
+    if memory.out_of_memory(err):
+        said = _one_line(err) or "out of memory"
+        if not isinstance(err, MemoryError):
+            said = f"out of memory ({type(err).__name__}: {said})"
+        _say(stream, f"smsrs-plan: internal error: MemoryError: {said}")
+        return EXIT_INTERNAL
     _say(stream, f"smsrs-plan: internal error: {type(err).__name__}: {_one_line(err)}{hint}")
     return EXIT_INTERNAL
 

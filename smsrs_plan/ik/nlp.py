@@ -20,9 +20,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .. import interrupts
+from .. import interrupts, memory
 from ..model.fitness import Fitness, SymbolicModel
 from ..model.result import Result
+
+memory.load_ipopt_blas()  # CasADi's OpenBLAS single-threaded, before an IPOPT plugin loads it
 
 __all__ = [
     "CONVERGED",
@@ -118,13 +120,17 @@ def solve_nlp(solver: ca.Function, **arguments) -> NLPSolution:
     user interrupted it (Ctrl-C), so that an interrupt means the same in every stage: IPOPT's
     own handler says ``User_Requested_Stop``; CasADi, when the signal reached Python's handler
     inside a callback, ``NonIpopt_Exception_Thrown`` (the command line's handler recorded it:
-    :func:`smsrs_plan.interrupts.check`)."""
+    :func:`smsrs_plan.interrupts.check`). MemoryError when memory runs out
+    (:mod:`smsrs_plan.memory`)."""
+    memory.prepare_ipopt()  # once: CasADi's OpenBLAS, whose failed allocation would spin
     sol = solver(**arguments)
     interrupts.check()
     stats = solver.stats()
     status = str(stats.get("return_status", "?"))
     if status == "User_Requested_Stop":
         raise KeyboardInterrupt
+    if status == "Insufficient_Memory":
+        raise MemoryError("out of memory: IPOPT returned Insufficient_Memory")
     return NLPSolution(
         x=np.array(sol["x"]).ravel(),
         fun=float(sol["f"]),
