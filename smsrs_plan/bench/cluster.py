@@ -16,18 +16,27 @@ is pure Python (the ``cluster`` extra). Why: docs/design.md §7.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import os
 import threading
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable
 from pathlib import Path
+from typing import Any
 
 from ..model.files import InputError, printable, read_bytes
 
-__all__ = ["map_on_cluster", "scheduler_address", "CONNECT_TIMEOUT_S", "WORKERS_TIMEOUT_S"]
+__all__ = [
+    "map_on_cluster",
+    "scheduler_address",
+    "CONNECT_TIMEOUT_S",
+    "WORKERS_TIMEOUT_S",
+    "CLOSE_TIMEOUT_S",
+]
 
 CONNECT_TIMEOUT_S = 10  # seconds to reach the scheduler and hear it answer, or it is bad input
 WORKERS_TIMEOUT_S = 30  # seconds for a first worker to be there (a scheduler without any)
+CLOSE_TIMEOUT_S = 2  # seconds to close the client after an interrupt
 SCHEMES = ("tcp",)  # what the bench connects over (tls:// needs certificates it does not take)
 
 
@@ -138,15 +147,30 @@ def _client(address: str):
     return client
 
 
-def map_on_cluster(function: Callable, tasks: Iterable[tuple], address: str) -> Iterator:
-    """``function(task)`` for every task on the cluster at ``address``, in finishing order.
+def map_on_cluster(
+    function: Callable, tasks: Iterable[tuple], address: str, each: Callable[[Any], None]
+) -> None:
+    """``function(task)`` for every task on the cluster at ``address``; ``each(result)`` as each
+    finishes (finishing order).
 
     Each task is its own Dask task (``pure=False``: two equal tasks both run); an exception in a
-    run is raised here, as the local pool does."""
+    run is raised here, as the local pool does. When ``each`` raises (the bench's interrupt) or
+    a run fails, the tasks not finished are cancelled (a task already running in a worker's
+    thread runs to its end there: Dask cannot stop it) and the client is closed within
+    ``CLOSE_TIMEOUT_S``, not waited for."""
     from distributed import as_completed
 
     tasks = list(tasks)
-    with _client(address) as client:
+    client = _client(address)
+    futures: list = []
+    try:
         futures = client.map(function, tasks, pure=False)
         for future in as_completed(futures):
-            yield future.result()
+            each(future.result())
+    except BaseException:
+        with contextlib.suppress(Exception):
+            client.cancel(futures, force=True)
+        raise
+    finally:
+        with contextlib.suppress(Exception):
+            client.close(timeout=CLOSE_TIMEOUT_S)

@@ -27,6 +27,7 @@ import io
 import logging
 import math
 import os
+import signal
 import time
 import warnings
 from collections.abc import Callable, Iterable
@@ -35,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import interrupts
 from ..ik.solve import solve_ik
 from ..model.cases import load_case
 from ..model.chain import load_chain
@@ -145,6 +147,34 @@ def _run_one(task: tuple) -> tuple[dict, dict | None]:
     return row, history
 
 
+def _worker_start() -> None:
+    """A pool worker ignores SIGINT: Ctrl-C reaches the whole process group, and it is the
+    bench's process that decides (it stops the workers, :func:`_run_on_pool`)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_on_pool(tasks: list[tuple], jobs: int, done: Callable) -> None:
+    """Every task on a pool of ``jobs`` processes, ``done(i, row, history)`` as each finishes.
+    On an interrupt (or any error) the queued runs are cancelled and the running ones ended at
+    once (their workers terminated), not waited for: with 16 workers of long runs, leaving the
+    pool's block waited for every running run (75-129 s after Ctrl-C)."""
+    pool = ProcessPoolExecutor(max_workers=jobs, initializer=_worker_start)
+    try:
+        futures = [pool.submit(_run_one, task) for task in tasks]
+        for i, fut in enumerate(as_completed(futures), 1):
+            done(i, *fut.result())
+    except BaseException:
+        # the live workers (Python 3.14 has pool.terminate_workers() for this)
+        workers = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for worker in workers:
+            worker.terminate()
+        for worker in workers:
+            worker.join(1.0)
+        raise
+    pool.shutdown(wait=True)
+
+
 def run_bench(
     cases: Iterable[str],
     algorithms: Iterable[str],
@@ -175,6 +205,7 @@ def run_bench(
     t0 = time.perf_counter()
 
     def done(i: int, row: dict, history) -> None:
+        interrupts.check()  # after Ctrl-C no run is reported (the interrupt ends the bench)
         rows.append(row)
         if history is not None:
             histories[(row["case"], row["algorithm"], row["seed"])] = history
@@ -188,16 +219,13 @@ def run_bench(
     if scheduler is not None:
         from .cluster import map_on_cluster
 
-        for i, (row, history) in enumerate(map_on_cluster(_run_one, tasks, scheduler), 1):
-            done(i, row, history)
+        finished = iter(range(1, len(tasks) + 1))
+        map_on_cluster(_run_one, tasks, scheduler, lambda result: done(next(finished), *result))
     elif jobs <= 1:
         for i, task in enumerate(tasks, 1):
             done(i, *_run_one(task))
     else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(_run_one, task) for task in tasks]
-            for i, fut in enumerate(as_completed(futures), 1):
-                done(i, *fut.result())
+        _run_on_pool(tasks, jobs, done)
     order_c = {c: i for i, c in enumerate(cases)}
     order_a = {a: i for i, a in enumerate(algorithms)}
     rows.sort(

@@ -84,3 +84,26 @@ def test_unreachable_scheduler_is_bad_input(tmp_path, capsys, monkeypatch):
     assert code == 2 and len(err) == 1
     assert err[0].startswith("smsrs-plan: error: --scheduler") and "cannot connect" in err[0]
     assert not (tmp_path / "b").exists()
+
+
+def test_an_interrupt_cancels_the_runs_left_and_does_not_wait_for_them(cluster):
+    """Ctrl-C while the cluster runs: the tasks not finished are cancelled (the scheduler
+    forgets them: none is queued any more; a task already running in a worker's thread runs to
+    its end there, Dask cannot stop it) and the client closed at once, not waited for (the
+    local pool's rule too, tests/bench/test_bench_interrupt.py). The deadline is a hang
+    detector: the tasks left would take minutes."""
+    import time
+
+    from smsrs_plan.bench.cluster import map_on_cluster
+
+    def interrupted(result):
+        raise KeyboardInterrupt  # as the bench's handler raises it after a first run
+
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        map_on_cluster(time.sleep, [0.1] + [60.0] * 6, cluster.scheduler_address, interrupted)
+    assert time.monotonic() - t0 < 30
+    deadline = time.monotonic() + 20
+    while cluster.scheduler.tasks:  # released: forgotten by the scheduler
+        assert time.monotonic() < deadline, list(cluster.scheduler.tasks)
+        time.sleep(0.1)
