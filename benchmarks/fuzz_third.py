@@ -598,7 +598,7 @@ def judge_third(r: dict) -> list[str]:
             if t > r["signalled_at_s"] + SAID_AFTER_S and line.strip() != "smsrs-plan: interrupted"
         ]
         if late:
-            r["note"] = f"{len(late)} lines after the signal, first: {late[0][:120]}"
+            r["note"] = f"{len(late)} lines after the signal, first: {late[0].strip()[:100]}"
             bad.append("said after interrupt")
     if spec.get("quiet_after_signal") and r.get("left_running"):
         bad.append("left behind")  # processes of the run still there a second after its exit

@@ -56,6 +56,19 @@ EXIT_CODES = {
 log = logging.getLogger("smsrs_plan")
 
 
+def _prepare_memory(*, with_scipy: bool = False) -> None:
+    """Before a command computes (its input checked), the work buffers of the BLAS libraries it
+    will use are allocated (:func:`memory.warm_blas`): memory too short for them is a
+    MemoryError now, not an exit 1 from inside OpenBLAS later. ``with_scipy``: scipy's too (a plan
+    whose base attitude is kept or targeted: its smooth path imports scipy.linalg anyway)."""
+    import numpy  # noqa: F401 (the command loads it anyway)
+
+    if with_scipy:
+        import scipy.linalg  # noqa: F401
+
+    memory.warm_blas()
+
+
 def _ik(args: argparse.Namespace) -> int:
     from .ik.solve import describe, solve_ik
     from .model.cases import load_case
@@ -64,6 +77,7 @@ def _ik(args: argparse.Namespace) -> int:
 
     chain = load_chain(args.chain) if args.chain else None
     case = load_case(args.case, chain)
+    _prepare_memory()
     compiled = {None: None, "cached": "cached", "yes": True, "no": False}[args.compiled]
     res = solve_ik(
         case,
@@ -106,6 +120,7 @@ def _bench(args: argparse.Namespace) -> int:
     case_files: dict[str, str] = {}  # a case's name -> the name or path it was given as
     for case in cases:
         case_files.setdefault(load_case(case).name, case)  # bad names fail here, before any run
+    _prepare_memory()  # the pool's workers inherit the buffers
     rows, histories = run_bench(
         cases,
         algorithms,
@@ -140,6 +155,7 @@ def _plan(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else None
     # a bad --out fails in milliseconds, before the solve (the default one: its parent "out")
     check_plan_dir(out) if out is not None else check_output_dir(Path("out"))
+    _prepare_memory(with_scipy=args.base_attitude != "free")
     try:
         res = plan(args.from_, args.to, chain=args.chain, options=_plan_options(args))
     except CompromiseError as err:
@@ -190,6 +206,7 @@ def _export(args: argparse.Namespace) -> int:
 def _simulate(args: argparse.Namespace) -> int:
     from .sim.mujoco import EngineMissing, describe_simulation, simulate_plan
 
+    _prepare_memory()
     try:
         rep = simulate_plan(args.plan_dir)
     except EngineMissing as err:  # an optional extra not installed: exit 2, one line
@@ -776,7 +793,6 @@ def _main(argv: list[str] | None) -> int:
         warnings.simplefilter("always")
         _configure_logging(args, err_stream)
         try:
-            _prepare_memory(args)
             code = args.run(args)
             interrupts.check()  # swallowed on the way (by IPOPT, a callback): the run is void
         except (KeyboardInterrupt, Exception) as err:
@@ -785,24 +801,6 @@ def _main(argv: list[str] | None) -> int:
         interrupts.settle()
         _flush_warnings(caught, args, err_stream)
         return code
-
-
-_COMPUTING = ("ik", "plan", "bench", "simulate")  # the commands that load numpy's BLAS
-
-
-def _prepare_memory(args: argparse.Namespace) -> None:
-    """Before a command computes, the work buffers of the BLAS libraries it will use are
-    allocated (:func:`memory.warm_blas`): memory too short for them is a MemoryError now, not
-    an exit 1 from inside OpenBLAS later. A plan whose base attitude is kept or targeted
-    imports scipy.linalg for that (its smooth path does anyway)."""
-    if args.command not in _COMPUTING:
-        return
-    import numpy  # noqa: F401 (the command loads it anyway)
-
-    if args.command == "plan" and getattr(args, "base_attitude", "free") != "free":
-        import scipy.linalg  # noqa: F401
-
-    memory.warm_blas()
 
 
 def _failure(

@@ -21,9 +21,9 @@ Ctrl-C (exit 130 under 250 MiB). Hence:
   small (tens of joints): they ran on one thread anyway.
 - :func:`warm_blas` allocates the one buffer of each OpenBLAS loaded (a 1 x 1 ``dgemm``; it is
   reused for every later call) after checking that the address space left holds it, else
-  ``MemoryError``: the command line at a command's start (numpy's, and scipy's for a plan that
-  keeps or targets the base attitude), :func:`prepare_ipopt` before the first IPOPT solve of a
-  process (CasADi's).
+  ``MemoryError``: the command line once a command's input is checked (numpy's, and scipy's
+  for a plan that keeps or targets the base attitude), :func:`prepare_ipopt` before the first
+  IPOPT solve of a process (CasADi's).
 
 Two IPOPT solves running at once in two threads need a buffer each; the second is allocated
 where the first solve is (the check covers the first only).
