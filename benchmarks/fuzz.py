@@ -685,6 +685,17 @@ def _read_lines(stream, sink: list, t0: float) -> None:
     stream.close()
 
 
+def _group_members(pgid: int) -> str:
+    """What still runs in the process group ``pgid`` (pid, state, command; not the zombies,
+    which are dead and wait for init), for the report; '' when nothing does."""
+    ps = subprocess.run(["ps", "-eo", "pgid=,pid=,stat=,args="], capture_output=True, text=True)
+    rows = [
+        line.split(None, 1)[1] for line in ps.stdout.splitlines() if line.split()[:1] == [str(pgid)]
+    ]
+    rows = [row for row in rows if not row.split()[1].startswith("Z")]
+    return "; ".join(row[:80] for row in rows[:3])
+
+
 def _command(spec: dict, argv: list[str]) -> list[str]:
     if "python" in spec:
         return [sys.executable, "-c", spec["python"]]
@@ -762,15 +773,12 @@ def run(spec: dict, k: int, work: Path, env: dict, default_timeout: float, liste
         proc.wait()
         code = "hang"
     elapsed = time.perf_counter() - t0
-    left_running = False
+    left_running = ""
     for _ in range(20):  # a second for the group to go (a pool's workers, the drawers)
-        try:
-            os.killpg(proc.pid, 0)
-        except ProcessLookupError:
+        left_running = _group_members(proc.pid)
+        if not left_running:
             break
         time.sleep(0.05)
-    else:
-        left_running = True
     with contextlib.suppress(ProcessLookupError):
         os.killpg(proc.pid, signal.SIGKILL)  # what the run left running
     for reader in readers:

@@ -602,6 +602,7 @@ def judge_third(r: dict) -> list[str]:
             bad.append("said after interrupt")
     if spec.get("quiet_after_signal") and r.get("left_running"):
         bad.append("left behind")  # processes of the run still there a second after its exit
+        r["note"] = f"still running: {r['left_running']}"
     return bad
 
 

@@ -74,6 +74,7 @@ CSV_FIELDS = (
     "polish_time_s",
     "q_deg",
 )
+WORKERS_END_S = 3.0  # after Ctrl-C, the pool's workers are terminated and reaped within this
 # the columns f_pose (Eq. 16) and f_ca (Eq. 18) were once named so; read_runs still reads them
 LEGACY_FIELDS = {"pose_error": "f_pose", "collision_penalty": "f_ca"}
 
@@ -148,9 +149,27 @@ def _run_one(task: tuple) -> tuple[dict, dict | None]:
 
 
 def _worker_start() -> None:
-    """A pool worker ignores SIGINT: Ctrl-C reaches the whole process group, and it is the
-    bench's process that decides (it stops the workers, :func:`_run_on_pool`)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    """A pool worker dies at Ctrl-C: SIGINT's default action, at once even inside C code, and
+    the compiler it may be running (the compile cache's gcc, in the same process group) dies of
+    the same SIGINT. It says nothing more; the bench's process decides the exit
+    (:func:`_run_on_pool`). (Ignored instead, the SIGINT stayed ignored in the gcc a worker
+    started, which outlived the bench; handled, the workers printed their progress on until
+    the bench terminated them, up to 1.7 s later on a loaded machine.)"""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def _end_workers(workers: list, deadline_s: float = WORKERS_END_S) -> None:
+    """Terminate the pool's ``workers`` and reap them, within ``deadline_s`` in all (a loaded
+    machine takes a while to tear 16 processes down); those still there then are killed."""
+    for worker in workers:
+        worker.terminate()
+    end = time.monotonic() + deadline_s
+    for worker in workers:
+        worker.join(max(0.0, end - time.monotonic()))
+    for worker in workers:
+        if worker.is_alive():
+            worker.kill()
+            worker.join(0.5)
 
 
 def _run_on_pool(tasks: list[tuple], jobs: int, done: Callable) -> None:
@@ -167,10 +186,7 @@ def _run_on_pool(tasks: list[tuple], jobs: int, done: Callable) -> None:
         # the live workers (Python 3.14 has pool.terminate_workers() for this)
         workers = list((getattr(pool, "_processes", None) or {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
-        for worker in workers:
-            worker.terminate()
-        for worker in workers:
-            worker.join(1.0)
+        _end_workers(workers)
         raise
     pool.shutdown(wait=True)
 
