@@ -15,18 +15,19 @@ Ctrl-C (exit 130 under 250 MiB). Hence:
 
 - CasADi's OpenBLAS is loaded with one thread (:func:`load_ipopt_blas`, when ``ik.nlp``, the
   module of the one IPOPT call, is imported: before any IPOPT plugin loads it); the command
-  line puts every OpenBLAS on one thread (:func:`one_blas_thread`, before numpy loads) unless
-  ``OPENBLAS_NUM_THREADS`` says otherwise. Without threads an OpenBLAS starts none, and none
-  allocates a buffer of its own later, where a failure spins or exits. The BLAS calls here are
-  small (tens of joints): they ran on one thread anyway.
+  line puts every OpenBLAS on one thread (:func:`one_blas_thread_unless_set`, before numpy
+  loads) unless ``OPENBLAS_NUM_THREADS`` says otherwise. Without threads an OpenBLAS starts
+  none, and none allocates a buffer of its own later, where a failure spins or exits. The
+  problems here are small (tens of joints): on the loaded two-core machine CasADi's OpenBLAS
+  on two threads cost a plan 2-3 times the CPU of one thread (benchmarks/blas_threads.py).
 - :func:`warm_blas` allocates the one buffer of each OpenBLAS loaded (a 1 x 1 ``dgemm``; it is
   reused for every later call) after checking that the address space left holds it, else
   ``MemoryError``: the command line once a command's input is checked (numpy's, and scipy's
   for a plan that keeps or targets the base attitude), :func:`prepare_ipopt` before the first
   IPOPT solve of a process (CasADi's).
 
-Two IPOPT solves running at once in two threads need a buffer each; the second is allocated
-where the first solve is (the check covers the first only).
+(:mod:`smsrs_plan.blas` is the other owner of a BLAS thread count, for repeatability: it limits
+every loaded BLAS to one thread while the keep/target SQP runs, whatever the count at load.)
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ __all__ = [
     "BLAS_BUFFER_BYTES",
     "address_space_left",
     "load_ipopt_blas",
-    "one_blas_thread",
+    "one_blas_thread_unless_set",
     "prepare_ipopt",
     "warm_blas",
     "out_of_memory",
@@ -174,7 +175,7 @@ def prepare_ipopt() -> None:
         _state["ready"] = True
 
 
-def one_blas_thread() -> None:
+def one_blas_thread_unless_set() -> None:
     """For the command line, before numpy loads: every OpenBLAS of the process on one thread
     unless ``OPENBLAS_NUM_THREADS`` says otherwise (an OpenBLAS starts its threads when it is
     loaded and raises SIGINT when one cannot start; each thread allocates a buffer of its own

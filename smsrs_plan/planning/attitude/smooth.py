@@ -25,8 +25,8 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
+from ...blas import one_blas_thread
 from ...model.chain import Chain
 from ...model.result import Result
 from ...model.rotations import matrix_to_rotvec, rotvec_to_matrix
@@ -332,7 +332,7 @@ def smooth_attitude_path(
     t0 = time.perf_counter()
     deadline = t0 + float(time_limit_s)
     results: list[AttitudePathResult] = []
-    with threadpool_limits(1, user_api="blas"):  # small matrices: threads only contend
+    with one_blas_thread(load=("scipy.linalg",)):  # bit for bit (and threads only contend)
         _attempts(results, turns_deg, deadline, chain, q_start_rad, q_goal_rad,
                   attitude_change=attitude_change, waypoints_rad=waypoints_rad,
                   clearance_margin_m=clearance_margin_m, compiled=compiled, **options)  # fmt: skip
