@@ -31,7 +31,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, NoReturn, TextIO
 
-from . import interrupts, sim
+from . import interrupts, memory, sim
 from .model import bounds
 from .model.files import InputError, printable
 from .writing import OutputError
@@ -56,6 +56,19 @@ EXIT_CODES = {
 log = logging.getLogger("smsrs_plan")
 
 
+def _prepare_memory(*, with_scipy: bool = False) -> None:
+    """Before a command computes (its input checked), the work buffers of the BLAS libraries it
+    will use are allocated (:func:`memory.warm_blas`): memory too short for them is a
+    MemoryError now, not an exit 1 from inside OpenBLAS later. ``with_scipy``: scipy's too (a plan
+    whose base attitude is kept or targeted: its smooth path imports scipy.linalg anyway)."""
+    import numpy  # noqa: F401 (the command loads it anyway)
+
+    if with_scipy:
+        import scipy.linalg  # noqa: F401
+
+    memory.warm_blas()
+
+
 def _ik(args: argparse.Namespace) -> int:
     from .ik.solve import describe, solve_ik
     from .model.cases import load_case
@@ -64,6 +77,7 @@ def _ik(args: argparse.Namespace) -> int:
 
     chain = load_chain(args.chain) if args.chain else None
     case = load_case(args.case, chain)
+    _prepare_memory()
     compiled = {None: None, "cached": "cached", "yes": True, "no": False}[args.compiled]
     res = solve_ik(
         case,
@@ -106,6 +120,7 @@ def _bench(args: argparse.Namespace) -> int:
     case_files: dict[str, str] = {}  # a case's name -> the name or path it was given as
     for case in cases:
         case_files.setdefault(load_case(case).name, case)  # bad names fail here, before any run
+    _prepare_memory()  # the pool's workers inherit the buffers
     rows, histories = run_bench(
         cases,
         algorithms,
@@ -140,6 +155,7 @@ def _plan(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else None
     # a bad --out fails in milliseconds, before the solve (the default one: its parent "out")
     check_plan_dir(out) if out is not None else check_output_dir(Path("out"))
+    _prepare_memory(with_scipy=args.base_attitude != "free")
     try:
         res = plan(args.from_, args.to, chain=args.chain, options=_plan_options(args))
     except CompromiseError as err:
@@ -219,9 +235,13 @@ def _view(args: argparse.Namespace) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from .sim.mujoco import describe_simulation, simulate_plan
+    from .sim.mujoco import EngineMissing, describe_simulation, simulate_plan
 
-    rep = simulate_plan(args.plan_dir)
+    _prepare_memory()
+    try:
+        rep = simulate_plan(args.plan_dir)
+    except EngineMissing as err:  # an optional extra not installed: exit 2, one line
+        raise InputError("simulate", None, err.problem) from None
     if args.json:
         print(json.dumps(rep.to_json_dict(), indent=2))
     else:
@@ -825,6 +845,7 @@ def run() -> None:
     that a library's own ``PyRun_*`` call swallowed (OMPL's bindings, during an import) would
     turn a normal exit into a death by SIGINT (CPython's ``_Py_UnhandledKeyboardInterrupt``)."""
     argv = sys.argv[1:]
+    memory.one_blas_thread_unless_set()  # before numpy loads: see smsrs_plan/memory.py
     try:
         code = main(argv)
     finally:
@@ -878,10 +899,16 @@ def _failure(
     if isinstance(err, OutputError):
         _say(stream, f"smsrs-plan: cannot write output: {_one_line(err)}")
         return EXIT_OUTPUT
-    # a bug, not the user's input: say so in one line
+    # a bug, not the user's input (or memory ran out): say so in one line
     if args.verbose and stream is not None:
         traceback.print_exception(err, file=stream)
     hint = "" if args.verbose else " (run with --verbose for the traceback)"
+    if memory.out_of_memory(err):
+        said = _one_line(err) or "out of memory"
+        if not isinstance(err, MemoryError):
+            said = f"out of memory ({type(err).__name__}: {said})"
+        _say(stream, f"smsrs-plan: internal error: MemoryError: {said}")
+        return EXIT_INTERNAL
     _say(stream, f"smsrs-plan: internal error: {type(err).__name__}: {_one_line(err)}{hint}")
     return EXIT_INTERNAL
 

@@ -242,12 +242,6 @@ def test_importing_output_loads_no_casadi():
 # ---- short functions ----------------------------------------------------------------------------
 
 MAX_FUNCTION_LINES = 80  # from the def line to the last line, docstring included
-# the functions still over, each in a file another branch is changing (the lead removes them from
-# this list as those branches land): attsplit splits attitude/smooth.py, harden3 owns sim/ and
-# bench/, margins (issue 25) reworks the certifier of motion_check.py
-STILL_OVER = {
-    "smsrs_plan/sim/mujoco.py:simulate_plan": "harden3",
-}
 
 
 def _function_lengths():
@@ -266,9 +260,7 @@ def _function_lengths():
 
 def test_no_function_is_longer_than_80_lines():
     over = {name: n for name, n in _function_lengths() if n > MAX_FUNCTION_LINES}
-    assert set(over) - set(STILL_OVER) == set(), over
-    # an entry that is short by now (or gone) leaves the list
-    assert set(STILL_OVER) - set(over) == set()
+    assert over == {}
 
 
 def test_verbose_output_goes_through_logging():

@@ -24,9 +24,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .. import interrupts
+from .. import interrupts, memory
 from ..model.fitness import Fitness, SymbolicModel
 from ..model.result import Result
+
+memory.load_ipopt_blas()  # CasADi's OpenBLAS single-threaded, before an IPOPT plugin loads it
 
 __all__ = [
     "CONVERGED",
@@ -125,7 +127,8 @@ def solve_nlp(solver: ca.Function, **arguments) -> NLPSolution:
     own handler says ``User_Requested_Stop``; CasADi, when the signal reached Python's handler
     inside a callback, ``NonIpopt_Exception_Thrown`` (the command line's handler recorded it:
     :func:`smsrs_plan.interrupts.check`). Holds :data:`IPOPT_LOCK` for the call and its
-    statistics."""
+    statistics. MemoryError when memory runs out (:mod:`smsrs_plan.memory`)."""
+    memory.prepare_ipopt()  # once: CasADi's OpenBLAS, whose failed allocation would spin
     with IPOPT_LOCK:
         sol = solver(**arguments)
         stats = solver.stats()
@@ -133,6 +136,8 @@ def solve_nlp(solver: ca.Function, **arguments) -> NLPSolution:
     status = str(stats.get("return_status", "?"))
     if status == "User_Requested_Stop":
         raise KeyboardInterrupt
+    if status == "Insufficient_Memory":
+        raise MemoryError("out of memory: IPOPT returned Insufficient_Memory")
     return NLPSolution(
         x=np.array(sol["x"]).ravel(),
         fun=float(sol["f"]),
