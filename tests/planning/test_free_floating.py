@@ -7,11 +7,14 @@ are in benchmarks/free_floating.py.
 import csv
 import json
 import math
+import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from smsrs_plan import load_chain
 from smsrs_plan.model.cases import make_case
 from smsrs_plan.model.kinematics import module_poses
 from smsrs_plan.planning.attitude.physics import base_poses, rotation_angle_deg, target_attitude
@@ -216,3 +219,55 @@ def test_keep_is_rejected_when_no_path_exists_api(tmp_path):
             _write_state(tmp_path, "g", [40]),
             base_attitude="keep",
         )
+
+
+# ---- keep on two- and three-module chains (issue 25 item 2) ----------------------------------
+
+
+def _small_chain(folder, modules):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from same_results import small_chain
+
+    return load_chain(small_chain(folder, modules))
+
+
+def _assert_kept(chain, res):
+    tr = res.trajectory
+    again = base_poses(chain, tr.q_rad, qd_rad_s=tr.qd_rad_s, t_s=tr.t_s, substeps=16)
+    assert rotation_angle_deg(again.R[-1]) <= 0.01
+    assert res.check.success and tr.mode == "along-path"
+    assert certify_spline(chain, res.free_floating.attitude_path.path, clearance_margin_m=0.005)
+    assert np.all(chain.within_limits(tr.q_rad))
+
+
+@pytest.mark.parametrize(
+    "modules, goal_rad",
+    [(2, [0.3, 0.0, 0.0]), (2, [0.0, 0.3, 0.0]), (3, [0.3, 0.0, 0.0, 0.0, 0.0, 0.0])],
+)
+def test_keep_plans_on_two_and_three_module_chains(tmp_path, modules, goal_rad):
+    """A joint moving alone turns the base about one axis, and the straight path cannot turn it
+    back to first order (the attitude Jacobian has rank 2 there); the homotopy from it stalls.
+    From a path that loops in two joints it plans (same_results' small2 row exited 3 with
+    'a change of the path turns the base about 2 axis/axes only' before)."""
+    chain = _small_chain(tmp_path, modules)
+    res = plan(np.zeros(chain.n_joints), np.array(goal_rad), chain=chain, base_attitude="keep")
+    _assert_kept(chain, res)
+    assert res.free_floating.free_reference["base_attitude_change_deg"] > 5.0
+
+
+def test_keep_refusal_on_a_small_chain_states_what_was_tried(tmp_path):
+    """Where neither the base path nor the looped starts get there, the line says what was
+    found (short by how much, how the iteration ended, at the last path tried) and that the
+    looped starts were tried too, not that no path exists."""
+    from smsrs_plan.planning.attitude.smooth import smooth_attitude_path
+
+    chain = _small_chain(tmp_path, 2)
+    res = smooth_attitude_path(
+        chain, np.zeros(3), np.array([1.0, 0.0, 0.0]), attitude_change=np.eye(3),
+        max_iterations=20,
+    )  # fmt: skip
+    assert not res.success and "\n" not in res.message
+    assert res.message.startswith("no smooth path found: ")
+    assert "deg short of the goal attitude" in res.message
+    assert res.message.endswith("; the same from 6 looped starts")
+    assert "leave no room" not in res.message and "leaves no room" not in res.message

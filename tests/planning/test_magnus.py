@@ -75,3 +75,21 @@ def test_magnus_steps_agree_with_base_poses(setup):
     assert rotation_angle_deg(R[-1]) > 30.0  # the base does turn
     for k in (0, grid.n_steps // 2, grid.n_steps - 1):
         assert rotation_angle_deg(R[k].T @ again[at[k]]) < 5e-4
+
+
+# ---- the QP step (planning/attitude/solver.py) -------------------------------------------------
+
+
+def test_qp_step_solves_a_small_qp_and_reports_infeasible_rows():
+    """min ½|δ|² − δ₀ s.t. δ₀ + δ₁ = 1, δ₁ ≥ 0.8, −1 ≤ x + δ ≤ 1 with x = 0: the row δ₁ ≥ 0.8
+    holds, so δ = (0.2, 0.8), its multiplier positive; rows that cannot hold give None."""
+    from smsrs_plan.planning.attitude.solver import qp_step
+
+    K, g = np.eye(2), np.array([-1.0, 0.0])
+    J, e = np.array([[1.0, 1.0]]), np.array([1.0])
+    C, f = np.array([[0.0, 1.0]]), np.array([0.8])
+    lo, hi, x = -np.ones(2), np.ones(2), np.zeros(2)
+    step = qp_step(K, g, J, e, C, f, lo, hi, x)
+    np.testing.assert_allclose(step.d, [0.2, 0.8], atol=1e-12)
+    assert step.mu[0] > 0 and abs(abs(step.eta[0]) - 0.8) < 1e-9  # KKT: (0.2−1, 0.8) ∥ rows
+    assert qp_step(K, g, J, e, C, np.array([1.5]), lo, hi, x) is None  # δ₁ ≥ 1.5 > the bound

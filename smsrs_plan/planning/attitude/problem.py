@@ -180,15 +180,24 @@ class ClearanceRows:
         """Samples whose clearance ``c`` (K, pairs) is below h + ``band_m`` join the rows."""
         self.watched[c < self.h + band_m] = True
 
-    def rows(self, c: np.ndarray, Gc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The rows in play at clearances ``c`` and their Jacobians ``Gc`` (K, pairs, n):
-        ``C δ ≥ f`` with C (rows, m·n), f = h − c."""
+    def in_play(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The rows in play at clearances ``c``: their samples k and pairs q."""
         k, q = np.nonzero(self.watched)
         if k.size > self.max_rows:
             order = np.argsort(c[k, q])[: self.max_rows]
             k, q = k[order], q[order]
+        return k, q
+
+    def jacobian(self, k: np.ndarray, q: np.ndarray, Gc: np.ndarray) -> np.ndarray:
+        """∂c_kq/∂x (rows, m·n) from the clearance Jacobians ``Gc`` (K, pairs, n_joints)."""
         C = np.einsum("ki,kj->kij", self.Bc[k], Gc[k, q])
-        return C.reshape(k.size, self.Bc.shape[1] * Gc.shape[2]), self.h - c[k, q]
+        return C.reshape(k.size, self.Bc.shape[1] * Gc.shape[2])
+
+    def rows(self, c: np.ndarray, Gc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The rows in play, linearised at clearances ``c`` and their Jacobians ``Gc``:
+        ``C δ ≥ f`` with C (rows, m·n), f = h − c."""
+        k, q = self.in_play(c)
+        return self.jacobian(k, q, Gc), self.h - c[k, q]
 
     def shortfall(self, c: np.ndarray) -> float:
         """Σ max(h − c, 0) over every sample (m)."""

@@ -12,7 +12,9 @@ the path's.
 One attempt: the :class:`~.problem.AttitudeProblem` on the base spline, solved by the
 :class:`~.solver.SQP` (a homotopy of the turn asked); the defect correction against a finer
 Magnus integration; the certification by :func:`certify_spline` (where it finds a dip, more
-samples and a polish); the end attitude integrated again by another method. docs/design.md (§6,
+samples and a polish); the end attitude integrated again by another method. When the attempt
+from the base path fails, it is tried again from paths that loop in two joints (on small
+chains the base path may not turn the base about every axis to first order). docs/design.md (§6,
 ``--base-attitude``) explains the choices and the measurements behind them. Angles in radians,
 lengths in metres, rotations as 3x3 matrices (Σ_b components to Σ_I); ``s`` has no unit.
 """
@@ -22,6 +24,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,7 +37,7 @@ from ..motion_check import check_timed
 from .magnus import MagnusGrid, end_rotation
 from .physics import base_poses, rotation_angle_deg
 from .problem import AttitudeProblem, Iterate, min_clearance
-from .solver import SQP, Status
+from .solver import SQP, AttitudeSolver, Status
 from .spline import SplinePath, fitted_spline, straight_spline
 
 __all__ = ["AttitudePathResult", "certify_spline", "smooth_attitude_path"]
@@ -101,6 +104,7 @@ class _Settings:
     turn_deg: float = 10.0
     jerk_term: bool = True
     max_iterations: int = 300
+    solver: Callable[..., AttitudeSolver] = SQP
 
 
 @dataclass
@@ -109,7 +113,7 @@ class _Attempt:
     path, the end attitude on the fine grid and its error (deg), the last certification."""
 
     pb: AttitudeProblem
-    sqp: SQP
+    sqp: AttitudeSolver
     fine: MagnusGrid
     goal: np.ndarray  # the attitude change asked (the problem's G moves in defect correction)
     it: Iterate
@@ -202,7 +206,9 @@ def _attempt(
     disagrees); ``n_clear`` clearance samples, which must keep margin + ``clearance_buffer_m``,
     those within ``clearance_band_m`` of it as rows (at most ``max_rows``); ``n_time`` samples
     and the ``p_norm`` of the time surrogate, with the jerk term or not (``jerk_term``);
-    ``max_iterations`` of the first run; ``deadline`` (perf_counter time) after which it stops.
+    ``max_iterations`` of the first run; ``solver``: what solves the problem (built as
+    ``solver(problem, turn_rad=...)``, default :class:`~.solver.SQP`); ``deadline``
+    (perf_counter time) after which it stops.
     Every step is logged at DEBUG level (logger ``smsrs_plan.attitude``)."""
     t0 = time.perf_counter()
     cfg = _Settings(**settings)
@@ -210,15 +216,85 @@ def _attempt(
     G = np.asarray(attitude_change, float)
     margin = float(clearance_margin_m)
     base = _base_spline(chain, q0, q1, waypoints_rad, cfg.n_control)
-    pb = AttitudeProblem(
+    res = _solve(chain, base, G, cfg, margin, deadline, None)
+    if not res.success and res.status != "time":
+        # the homotopy from the base path did not get there (on small chains the base path may
+        # not turn the base about every axis to first order: a joint moving alone, a symmetric
+        # configuration): start from paths that loop in two joints instead, on a base path
+        # with more control points (room for the loops)
+        wide = _base_spline(chain, q0, q1, waypoints_rad, max(cfg.n_control, _LOOP_CONTROL))
+        tries = _loop_starts(_problem(chain, wide, G, cfg, margin), _LOOP_TRIES)
+        tried = 0
+        for x0 in tries:
+            if time.perf_counter() > deadline:
+                break
+            tried += 1
+            looped = _solve(chain, wide, G, cfg, margin, deadline, x0)
+            if looped.success:
+                res = looped
+                break
+        if not res.success and tried:
+            res["message"] += f"; the same from {tried} looped start{'s' * (tried > 1)}"
+    res["timing_s"] = {"total": time.perf_counter() - t0}
+    return res
+
+
+_LOOP_TRIES = 6  # loop starts tried when the base path's homotopy fails
+_LOOP_CONTROL = 20  # control points of their base path
+_LOOP_JOINTS = 6  # the joints they loop in: the 6 whose change turns the base most
+
+
+def _problem(chain, base, G, cfg: _Settings, margin: float) -> AttitudeProblem:
+    return AttitudeProblem(
         chain, base, G, compiled=cfg.compiled, n_steps=cfg.n_steps, n_clear=cfg.n_clear,
         n_time=cfg.n_time, p_norm=cfg.p_norm, margin_m=margin, buffer_m=cfg.clearance_buffer_m,
         band_m=cfg.clearance_band_m, max_rows=cfg.max_rows, jerk_term=cfg.jerk_term,
     )  # fmt: skip
-    sqp = SQP(pb, turn_rad=math.radians(cfg.turn_deg))
+
+
+def _rank(J: np.ndarray) -> int:
+    """The axes a change of the path turns the base about, to first order: the singular values
+    of the attitude Jacobian above max(1e-4, 1e-6·largest) (rad of turn per rad of control
+    point)."""
+    sv = np.linalg.svd(J, compute_uv=False)
+    return int((sv > max(1e-4, 1e-6 * sv[0])).sum())
+
+
+def _loop_starts(pb: AttitudeProblem, count: int) -> list[np.ndarray]:
+    """Starts that bend the base path into a loop in two joints j, k: ``+A_j sin(π s)`` on j
+    and ``+A_k sin(2π s)`` on k at the control points' abscissae (``A`` = a quarter of the
+    joint's range, at most 0.5 rad; clipped to the limits), among the ``_LOOP_JOINTS`` joints
+    whose change turns the base most at the base path; the ``count`` whose attitude Jacobian
+    is best conditioned (largest smallest singular value) first."""
+    g = np.array([pb.grid.knots[i + 1 : i + pb.degree + 1].mean() for i in pb.var])
+    chain = pb.chain
+    amp = np.minimum(0.5, 0.25 * (chain.q_max_rad - chain.q_min_rad))
+    J = pb.evaluate(pb.x_base).J.reshape(3, pb.m, pb.n)
+    joints = np.argsort(-np.linalg.norm(J, axis=(0, 1)), kind="stable")[:_LOOP_JOINTS]
+    scored = []
+    for j in joints:
+        for k in joints:
+            if j == k:
+                continue
+            X = pb.x_base.reshape(pb.m, pb.n).copy()
+            X[:, j] += amp[j] * np.sin(np.pi * g)
+            X[:, k] += amp[k] * np.sin(2 * np.pi * g)
+            x = np.clip(X.ravel(), pb.lo, pb.hi)
+            sv = np.linalg.svd(pb.evaluate(x).J, compute_uv=False)
+            scored.append((-sv[-1], j, k, x))
+    scored.sort(key=lambda t: t[:3])
+    return [x for *_, x in scored[:count]]
+
+
+def _solve(chain, base, G, cfg: _Settings, margin: float, deadline: float, x0):
+    """The problem on ``base`` solved from ``x0`` (None: the base path), corrected, certified."""
+    t0 = time.perf_counter()
+    pb = _problem(chain, base, G, cfg, margin)
+    sqp = cfg.solver(pb, turn_rad=math.radians(cfg.turn_deg))
     tol_rad = math.radians(cfg.tol_deg) / 10
-    it, status = sqp.run(pb.x_base.copy(), tol_rad=tol_rad, optimise=True,
-                         max_iterations=cfg.max_iterations, deadline=deadline)  # fmt: skip
+    x = pb.x_base.copy() if x0 is None else np.asarray(x0, float)
+    it, status = sqp.run(x, tol_rad=tol_rad, optimise=True, max_iterations=cfg.max_iterations,
+                         deadline=deadline)  # fmt: skip
     a = _Attempt(pb, sqp, MagnusGrid(len(pb.P0), pb.degree, 4 * cfg.n_steps), G, it, status)
     a.measure()
     _correct_and_certify(a, cfg, margin, tol_rad, deadline)
@@ -266,36 +342,34 @@ def _result(a: _Attempt, cfg: _Settings, seconds: float) -> AttitudePathResult:
     )
 
 
+_STATUS_TEXT = {"stalled": "the iteration stalled", "iterations": "the iterations ran out"}
+
+
 def _failure(a: _Attempt) -> str:
-    """One line: why no path was found."""
+    """One line: why no path was found, in facts of the last path tried."""
     pb, it, check = a.pb, a.it, a.check
     res = f"{a.err_deg:.3g} deg short of the goal attitude"
     if a.status == "converged" and check is not None and not check.success:
         return f"the path meets the attitude but is not certified collision-free ({check.message})"
+    if pb.n == 1:  # one joint: every path from start to goal turns the base alike
+        why = "with one joint, the base's turn does not depend on the path"
+        return f"no smooth path found: {res} ({why})"
+    if a.status == "time":
+        return f"no smooth path found: {res} (the time limit ran out)"
     x = it.x
-    sv = np.linalg.svd(it.J, compute_uv=False)
-    zero = max(1e-4, 1e-6 * sv[0])  # rad of base turn per rad of control point: none
-    if sv[-1] < zero:
-        rank = int((sv > zero).sum())
-        how = (
-            "the base's turn does not depend on the path here"
-            if rank == 0
-            else f"a change of the path turns the base about {rank} axis/axes only"
-        )
-        return f"no smooth path found: {res} ({how})"
+    rank = _rank(it.J)
     at_limit = np.unique(
         np.flatnonzero(((x <= pb.lo + 1e-9) | (x >= pb.hi - 1e-9)).reshape(pb.m, pb.n).any(0))
     )
     names = [pb.chain.joint_names[j] for j in at_limit]
-    if a.status == "time":
-        why = "the time limit ran out"
-    elif names:
-        why = f"the joint limits leave no room (joints {', '.join(names)} at their limits)"
-    elif min_clearance(it.c) < pb.clearance.h:
-        why = "the modules' clearance leaves no room"
-    else:
-        why = f"the iteration {a.status}"
-    return f"no smooth path found: {res} ({why})"
+    facts = [_STATUS_TEXT.get(a.status, f"the iteration {a.status}")]
+    if rank < 3:
+        facts.append(f"where a change of the path turns the base about {rank} axis/axes only")
+    if names:
+        facts.append(f"with joints {', '.join(names)} at their limits")
+    if min_clearance(it.c) < pb.clearance.h:
+        facts.append("with modules at their clearance bound")
+    return f"no smooth path found: {res} ({' '.join(facts)})"
 
 
 def smooth_attitude_path(

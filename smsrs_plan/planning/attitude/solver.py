@@ -2,7 +2,8 @@
 
 Each step minimises the objective's quadratic model damped by ``ρ W`` under the linearised
 equality rows, asking at most ``turn`` of the attitude error at once (a homotopy towards the
-goal), the clearance rows in play and the box bounds (:func:`qp_step`); it is taken when the
+goal), the clearance rows in play and the box bounds (:func:`qp_step`: DAQP through CasADi's
+``conic``; a step whose rows admit no δ is refused); it is taken when the
 merit ``w·T + μ‖r‖ + κ·shortfall`` falls by a share of what the model predicts and no sample
 comes closer than the margin; a refused step gets the second-order correction, else ρ grows and
 the turn asked shrinks. When the time no longer improves, Gauss-Newton steps of least W-norm
@@ -11,71 +12,63 @@ finish the attitude alone (the polish). docs/design.md §6 has the reasons.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal, NamedTuple
+from typing import Any, Literal, NamedTuple, Protocol
 
+import casadi as ca
 import numpy as np
 
 from .problem import AttitudeProblem, Iterate, min_clearance
 
-__all__ = ["SQP", "Status", "StepRecord", "qp_step"]
+__all__ = ["AttitudeSolver", "QPStep", "SQP", "Status", "StepRecord", "qp_step"]
 
 log = logging.getLogger("smsrs_plan.attitude")
 
 Status = Literal["converged", "time", "iterations", "stalled"]
 
 
-def qp_step(K, g, J, e, C, f, C_lin, b_lin, x):
-    """min ½δᵀKδ + gᵀδ  s.t.  Jδ = e,  Cδ ≥ f,  C_lin (x + δ) ≥ b_lin.
+class QPStep(NamedTuple):
+    """The answer of a QP step: δ, the multipliers of the equality rows and of the rows C
+    (non-negative), and the violation of a row the solver accepts as met (its tolerance)."""
 
-    The equality rows are eliminated in closed form; the inequalities through their dual, a
-    non-negative least-squares problem (scipy's nnls) on the rows in play: the rows C, and the
-    linear rows the answer would violate (added until none is). Returns δ, the multipliers of
-    the equality rows and of the rows C (non-negative)."""
-    from scipy.linalg import cho_factor, cho_solve  # noqa: PLC0415 (only when a path is solved)
-    from scipy.optimize import nnls  # noqa: PLC0415
+    d: np.ndarray
+    eta: np.ndarray
+    mu: np.ndarray
+    tol: float = 0.0
 
-    factor = cho_factor(K)
 
-    def kinv(Y):
-        return cho_solve(factor, Y)
+QPSolve = Callable[..., "QPStep | None"]
 
-    ZJ = kinv(J.T)
-    SJJ = J @ ZJ
-    # a ridge keeps the step finite where the path cannot turn the base about some axis
-    SJJ = SJJ + 1e-12 * (np.trace(SJJ) + 1e-300) * np.eye(len(SJJ))
-    kg = kinv(g)
-    eta = np.linalg.solve(SJJ, e + J @ kg)
-    d0 = -kg + ZJ @ eta
-    scale = np.abs(b_lin) + 1e-3
-    active = np.flatnonzero(C_lin @ (x + d0) - b_lin < 0.0)
-    d, mu = d0, np.zeros(len(C))
-    for _ in range(10):
-        Ca = np.vstack([C, C_lin[active]])
-        fa = np.r_[f, b_lin[active] - C_lin[active] @ x]
-        if len(Ca) == 0:
-            break
-        qv = Ca @ d0 - fa
-        if np.all(qv >= 0):
-            d, mu = d0, np.zeros(len(Ca))
-        else:
-            ZC = kinv(Ca.T)
-            SCJ = Ca @ ZJ
-            T = np.linalg.solve(SJJ, SCJ.T)
-            Q = Ca @ ZC - SCJ @ T
-            Q = Q + 1e-10 * (np.trace(Q) / len(Q) + 1e-30) * np.eye(len(Q))
-            L = np.linalg.cholesky(Q)
-            mu, _ = nnls(L.T, -np.linalg.solve(L, qv), maxiter=50 * len(Q))
-            d = d0 + ZC @ mu - ZJ @ (T @ mu)
-            eta = eta - T @ mu
-        add = np.setdiff1d(np.flatnonzero(C_lin @ (x + d) - b_lin < -1e-12 * scale), active)
-        if add.size == 0:
-            break
-        active = np.union1d(active, add)
-    return d, eta, mu[: len(C)]
+
+@functools.lru_cache(maxsize=64)
+def _conic(nv: int, rows: int) -> ca.Function:
+    """CasADi's DAQP (a dual active-set QP solver for dense problems) for ``nv`` variables and
+    ``rows`` general rows."""
+    shapes = {"h": ca.Sparsity.dense(nv, nv), "a": ca.Sparsity.dense(rows, nv)}
+    options: dict[str, Any] = {"daqp": {"primal_tol": _QP_TOL}, "error_on_fail": False}
+    return ca.conic("attitude_qp", "daqp", shapes, options)
+
+
+_QP_TOL = 1e-9  # a row's violation DAQP accepts (m of clearance, rad of attitude or bound)
+
+
+def qp_step(K, g, J, e, C, f, lo, hi, x) -> QPStep | None:
+    """min ½δᵀKδ + gᵀδ  s.t.  Jδ = e,  Cδ ≥ f,  lo ≤ x + δ ≤ hi (K positive definite), by
+    DAQP through CasADi's ``conic``; None when the rows admit no δ (or the solver fails)."""
+    A = np.vstack([J, C])
+    S = _conic(len(g), len(A))
+    sol = S(h=K, g=g, a=A, lba=np.r_[e, f], uba=np.r_[e, np.full(len(f), np.inf)],
+            lbx=lo - x, ubx=hi - x)  # fmt: skip
+    if not S.stats()["success"]:
+        return None
+    lam = np.asarray(sol["lam_a"]).ravel()  # CasADi's sign: negative where a lower bound holds
+    d = np.asarray(sol["x"]).ravel()
+    return QPStep(d, lam[: len(e)], np.maximum(-lam[len(e) :], 0.0), _QP_TOL)
 
 
 class StepRecord(NamedTuple):
@@ -123,17 +116,29 @@ class _Phase:
     recent: list[float] = field(default_factory=list)
 
 
+class AttitudeSolver(Protocol):
+    """What the entry needs of a solver of an :class:`~.problem.AttitudeProblem` (built as
+    ``solver(problem, turn_rad=...)``): :meth:`SQP.run`, and its counters and record."""
+
+    iterations: int
+    evaluations: int
+    history: list
+
+    def run(
+        self, x: np.ndarray, *, tol_rad: float, optimise: bool, max_iterations: int,
+        deadline: float,
+    ) -> tuple[Iterate, Status]: ...  # fmt: skip
+
+
 class SQP:
     """The iteration of the module docstring on ``problem``, its first turn asked ``turn_rad``;
     :meth:`run` may be called again (a polish after the goal moved, more clearance samples),
     counting ``iterations`` and ``evaluations`` and recording every step in ``history``."""
 
-    def __init__(self, problem: AttitudeProblem, *, turn_rad: float):
+    def __init__(self, problem: AttitudeProblem, *, turn_rad: float, qp: QPSolve = qp_step):
         self.pb = problem
         self.nv = problem.x_base.size
-        eye = np.eye(self.nv)
-        self.C_lin = np.vstack([eye, -eye])
-        self.b_lin = np.r_[problem.lo, -problem.hi]
+        self.qp = qp
         self.turn0 = turn_rad
         self.evaluations = 0
         self.iterations = 0
@@ -205,13 +210,15 @@ class SQP:
         rows.watch(c, rows.band)
         C, f = rows.rows(c, it.Gc)
         Kmat = w_t * it.HT + wts.rho * pb.W if not polish else pb.W
-        d, eta, mu_c = qp_step(Kmat, w_t * it.gT, it.J, -beta * it.r, C, f, self.C_lin,
-                               self.b_lin, it.x)  # fmt: skip
+        step = self.qp(Kmat, w_t * it.gT, it.J, -beta * it.r, C, f, pb.lo, pb.hi, it.x)
+        if step is None:  # the linearised rows admit no step: refused, as a poor one is
+            return _Trial(it, -1.0, False, len(f), math.nan)
+        d, eta, mu_c, tol = step
         wts.mu = max(wts.mu, 1.5 * float(np.abs(eta).max()))
         if mu_c.size:
             wts.kappa = max(wts.kappa, 1.5 * float(mu_c.max()))
         V = rows.shortfall(c)
-        V_lin = V - float(np.maximum(f, 0).sum()) + float(np.maximum(f - C @ d, 0).sum())
+        V_lin = V - float(np.maximum(f, 0).sum()) + float(np.maximum(f - C @ d - tol, 0).sum())
         pred = (
             -w_t * (it.gT @ d + 0.5 * d @ it.HT @ d) + wts.mu * beta * nr + wts.kappa * (V - V_lin)
         )
@@ -223,14 +230,23 @@ class SQP:
         if not ok and pred > 0 and min_clearance(new.c) >= floor and new.r_norm > tol_rad:
             # second-order correction: the attitude the step's linearisation missed, removed by
             # a least-norm step with the same Jacobian (the Maratos effect)
-            d_c, _, _ = qp_step(pb.W, np.zeros(self.nv), it.J, -new.r, C, f - C @ d,
-                                self.C_lin, self.b_lin, new.x)  # fmt: skip
-            soc = self._evaluate(np.clip(new.x + d_c, pb.lo, pb.hi))
-            ratio_soc = (phi - self._merit(soc, w_t, wts)) / pred
-            if ratio_soc > 0.05 and min_clearance(soc.c) >= floor:
-                new, ratio, ok = soc, ratio_soc, True
+            new, ratio, ok = self._second_order(it, new, ratio, C, f - C @ d, phi, pred, floor,
+                                                w_t, wts)  # fmt: skip
         rows.watch(new.c, rows.band / 2)
         return _Trial(new, ratio, ok, len(f), float(np.abs(d).max()))
+
+    def _second_order(self, it, new, ratio, C, f, phi, pred, floor, w_t, wts):
+        """The candidate after the second-order correction, if the merit takes it: else
+        ``new`` as it was (and not taken)."""
+        pb = self.pb
+        step = self.qp(pb.W, np.zeros(self.nv), it.J, -new.r, C, f, pb.lo, pb.hi, new.x)
+        if step is None:
+            return new, ratio, False
+        soc = self._evaluate(np.clip(new.x + step.d, pb.lo, pb.hi))
+        ratio_soc = (phi - self._merit(soc, w_t, wts)) / pred
+        if ratio_soc > 0.05 and min_clearance(soc.c) >= floor:
+            return soc, ratio_soc, True
+        return new, ratio, False
 
     def _record(self, it: Iterate, trial: _Trial, wts: _Weights, polish: bool) -> None:
         new = trial.new
