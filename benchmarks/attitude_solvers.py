@@ -49,13 +49,13 @@ _PRINT = False
 _RHO = 0.1  # the SQP's first damping (a share of the time Hessian's diagonal)
 
 
-def nnls_qp_step(K, g, J, e, C, f, lo, hi, x) -> QPStep:
+def nnls_qp_step(K, g, J, e, C, f, lo, hi, x, penalty=0.0) -> QPStep:
     """min ½δᵀKδ + gᵀδ  s.t.  Jδ = e,  Cδ ≥ f,  lo ≤ x + δ ≤ hi: the former step.
 
     The equality rows are eliminated in closed form; the inequalities through their dual, a
     non-negative least-squares problem (scipy's nnls) on the rows in play: the rows C, and the
     bounds the answer would violate (added until none is), with ridges where the rows are
-    (nearly) dependent. It always answers, also when the rows admit no δ."""
+    (nearly) dependent. It always answers, also when the rows admit no δ (``penalty`` unused)."""
     from scipy.linalg import cho_factor, cho_solve
     from scipy.optimize import nnls
 

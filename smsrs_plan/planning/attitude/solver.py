@@ -3,7 +3,8 @@
 Each step minimises the objective's quadratic model damped by ``ρ W`` under the linearised
 equality rows, asking at most ``turn`` of the attitude error at once (a homotopy towards the
 goal), the clearance rows in play and the box bounds (:func:`qp_step`: DAQP through CasADi's
-``conic``; a step whose rows admit no δ is refused); it is taken when the
+``conic``; where the clearance rows admit no δ, their elastic form with the merit's weight,
+and a step whose attitude rows cannot hold is refused); it is taken when the
 merit ``w·T + μ‖r‖ + κ·shortfall`` falls by a share of what the model predicts and no sample
 comes closer than the margin; a refused step gets the second-order correction, else ρ grows and
 the turn asked shrinks. When the time no longer improves, Gauss-Newton steps of least W-norm
@@ -57,16 +58,36 @@ def _conic(nv: int, rows: int) -> ca.Function:
 _QP_TOL = 1e-9  # a row's violation DAQP accepts (m of clearance, rad of attitude or bound)
 
 
-def qp_step(K, g, J, e, C, f, lo, hi, x) -> QPStep | None:
+def qp_step(K, g, J, e, C, f, lo, hi, x, penalty: float = 0.0) -> QPStep | None:
     """min ½δᵀKδ + gᵀδ  s.t.  Jδ = e,  Cδ ≥ f,  lo ≤ x + δ ≤ hi (K positive definite), by
-    DAQP through CasADi's ``conic``; None when the rows admit no δ (or the solver fails)."""
+    DAQP through CasADi's ``conic``. When the rows C admit no δ and ``penalty`` > 0, their
+    elastic form: ``Cδ + σ ≥ f``, σ ≥ 0, ``penalty·Σσ`` added (the merit's weight of the
+    clearance shortfall); None when even that fails (the attitude rows cannot hold)."""
+    step = _daqp(K, g, J, e, C, f, lo - x, hi - x)
+    if step is not None or not (penalty > 0 and len(C)):
+        return step
+    nv, nr = len(g), len(C)
+    K_e = np.block([[K, np.zeros((nv, nr))], [np.zeros((nr, nv)), _SLACK_CURVATURE * np.eye(nr)]])
+    J_e, C_e = np.hstack([J, np.zeros((len(J), nr))]), np.hstack([C, np.eye(nr)])
+    lo_e, hi_e = np.r_[lo - x, np.zeros(nr)], np.r_[hi - x, np.full(nr, np.inf)]
+    step = _daqp(K_e, np.r_[g, np.full(nr, penalty)], J_e, e, C_e, f, lo_e, hi_e)
+    return None if step is None else QPStep(step.d[:nv], step.eta, step.mu, step.tol)
+
+
+_SLACK_CURVATURE = 1e-9  # keeps the elastic QP strictly convex, as DAQP needs
+
+
+def _daqp(K, g, J, e, C, f, lbx, ubx) -> QPStep | None:
+    """The QP with its objective divided by K's largest diagonal entry (the same minimiser; the
+    damped Hessian reaches 1e17 on a motion of nearly no length), multipliers scaled back."""
     A = np.vstack([J, C])
     S = _conic(len(g), len(A))
-    sol = S(h=K, g=g, a=A, lba=np.r_[e, f], uba=np.r_[e, np.full(len(f), np.inf)],
-            lbx=lo - x, ubx=hi - x)  # fmt: skip
+    scale = float(np.max(np.diag(K)))
+    sol = S(h=K / scale, g=g / scale, a=A, lba=np.r_[e, f],
+            uba=np.r_[e, np.full(len(f), np.inf)], lbx=lbx, ubx=ubx)  # fmt: skip
     if not S.stats()["success"]:
         return None
-    lam = np.asarray(sol["lam_a"]).ravel()  # CasADi's sign: negative where a lower bound holds
+    lam = scale * np.asarray(sol["lam_a"]).ravel()  # CasADi's sign: negative at a lower bound
     d = np.asarray(sol["x"]).ravel()
     return QPStep(d, lam[: len(e)], np.maximum(-lam[len(e) :], 0.0), _QP_TOL)
 
@@ -210,7 +231,7 @@ class SQP:
         rows.watch(c, rows.band)
         C, f = rows.rows(c, it.Gc)
         Kmat = w_t * it.HT + wts.rho * pb.W if not polish else pb.W
-        step = self.qp(Kmat, w_t * it.gT, it.J, -beta * it.r, C, f, pb.lo, pb.hi, it.x)
+        step = self.qp(Kmat, w_t * it.gT, it.J, -beta * it.r, C, f, pb.lo, pb.hi, it.x, wts.kappa)
         if step is None:  # the linearised rows admit no step: refused, as a poor one is
             return _Trial(it, -1.0, False, len(f), math.nan)
         d, eta, mu_c, tol = step
@@ -239,7 +260,7 @@ class SQP:
         """The candidate after the second-order correction, if the merit takes it: else
         ``new`` as it was (and not taken)."""
         pb = self.pb
-        step = self.qp(pb.W, np.zeros(self.nv), it.J, -new.r, C, f, pb.lo, pb.hi, new.x)
+        step = self.qp(pb.W, np.zeros(self.nv), it.J, -new.r, C, f, pb.lo, pb.hi, new.x, wts.kappa)
         if step is None:
             return new, ratio, False
         soc = self._evaluate(np.clip(new.x + step.d, pb.lo, pb.hi))
