@@ -173,7 +173,8 @@ def check_output_dir(out: str | os.PathLike, *, replaceable: tuple[str, ...] | N
     return out
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """Whether process ``pid`` still runs (another user's counts as running)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -189,7 +190,7 @@ def _remove_stale(parent: Path, name: str) -> None:
     for entry in os.scandir(parent):
         if entry.name.startswith(head):
             pid = entry.name[len(head) :].split("-", 1)[0]
-            if pid.isdigit() and not _alive(int(pid)):
+            if pid.isdigit() and not process_alive(int(pid)):
                 shutil.rmtree(entry.path, ignore_errors=True)
 
 

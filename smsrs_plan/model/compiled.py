@@ -50,7 +50,7 @@ import casadi as ca
 import numpy as np
 
 from .. import interrupts
-from ..writing import write_atomic
+from ..writing import process_alive, write_atomic
 
 __all__ = [
     "BUILD_PREFIX",
@@ -207,18 +207,8 @@ def _sweep(cache: Path) -> None:
     for entry in entries:
         if entry.name.startswith(BUILD_PREFIX) and entry.is_dir(follow_symlinks=False):
             pid = entry.name[len(BUILD_PREFIX) :].split("-", 1)[0]
-            if pid.isdigit() and not _alive(int(pid)):
+            if pid.isdigit() and not process_alive(int(pid)):
                 shutil.rmtree(entry.path, ignore_errors=True)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # another user's process
-        return True
-    return True
 
 
 def _compiler() -> list[str] | None:

@@ -33,6 +33,7 @@ __all__ = [
     "inertial_poses",
     "targets_placed",
     "chain_order",
+    "module_table",
     "joint_groups",
     "animation_file",
     "FPS",
@@ -52,7 +53,7 @@ def chain_order(chain: Chain) -> list[int]:
     return [*b, *chain.modules_outward("base"), *chain.modules_outward("a")]
 
 
-def _modules(chain: Chain) -> dict[str, Any]:
+def module_table(chain: Chain) -> dict[str, Any]:
     """The modules as the drawings see them: names, sides, cube edges (m), chain order."""
     return {
         "names": list(chain.module_names),
@@ -98,7 +99,7 @@ def configuration_scene(res: PlanResult) -> Result:
     T_goal = _pose(ff.R_final, ff.p_final_m) @ module_poses(chain, res.q_goal_rad)
     is_case = res.goal.kind == "case"
     return Result(
-        **_modules(chain),
+        **module_table(chain),
         T_start=T_start,
         T_goal=T_goal,
         targets=targets_placed(chain, res.goal.case, T_goal) if is_case else {},
@@ -213,7 +214,7 @@ def film_scene(res: PlanResult, *, fps: int = FPS, max_frames: int = MAX_FRAMES)
     speed = stride * tr.dt_s * fps
     hold = max(0, round(HOLD_S * fps))
     return Result(
-        **_modules(chain),
+        **module_table(chain),
         t_s=tr.t_s[idx],
         T_base=T_base,
         poses=poses,

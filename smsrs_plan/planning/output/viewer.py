@@ -24,6 +24,8 @@ import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .scenes import module_table
+
 if TYPE_CHECKING:  # numpy too: imported by the functions that compute
     import numpy as np
 
@@ -75,17 +77,6 @@ def page_samples(n: int, max_samples: int = MAX_PAGE_SAMPLES) -> np.ndarray:
     stride = max(1, math.ceil((n - 1) / max(1, max_samples - 1) - 1e-9))
     idx = np.arange(0, n, stride)
     return idx if idx[-1] == n - 1 else np.r_[idx, n - 1]
-
-
-def _modules(chain: Chain) -> dict[str, Any]:
-    from .scenes import chain_order
-
-    return {
-        "names": list(chain.module_names),
-        "sides": [m.side for m in chain.modules],
-        "edges_m": [2 * m.radius_m / math.sqrt(3) for m in chain.modules],
-        "order": chain_order(chain),
-    }
 
 
 def _clearances(chain: Chain, Q_rad: np.ndarray) -> dict[str, Any]:
@@ -174,7 +165,7 @@ def page_data(
     return {
         "format": "smsrs-plan viewer 1",
         "texts": texts,
-        "modules": _modules(chain),
+        "modules": module_table(chain),
         "joint_names": list(chain.joint_names),
         "t_s": _rounded(np.asarray(t_s)[idx], 9),
         "sample_index": idx.tolist(),  # the row of trajectory.csv (0: the first sample)
