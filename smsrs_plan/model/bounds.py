@@ -74,6 +74,10 @@ MASS_MAX_KG = 1e5  # .. 100 t (the International Space Station's modules are ~20
 # over this whole range (benchmarks/mass_extremes.py: k from 1e-12 m to 1e6 m, masses 1 g ..
 # 100 t, uneven ones); it breaks down (overflow: zero or NaN base motion, exit 0 before this
 # bound) only for moments near 1e103 kg m², far outside.
+# the base's reaction wheels (a chain file's attitude_control): momentum and torque per base axis
+# or of the norm; above 100 kN m s the "wheels" would be a space station's control moment gyros
+WHEEL_MOMENTUM_MAX_N_M_S = 1e5
+WHEEL_TORQUE_MAX_N_M = 1e5
 GYRATION_MIN_M = 1e-6
 GYRATION_MAX_M = 100.0
 MIN_MODULES = 2  # a task relates two modules, a clearance needs a pair

@@ -23,6 +23,7 @@ from .files import Fields, InputError, expect_kind, read_document, resolve_file
 __all__ = [
     "Row",
     "Module",
+    "AttitudeControl",
     "Chain",
     "load_chain",
     "as_chain",
@@ -125,6 +126,57 @@ class Module:
         return hash(self._key())
 
 
+@dataclass(frozen=True, eq=False)
+class AttitudeControl:
+    """The base's reaction wheels (a chain file's ``[attitude_control]``): the most momentum
+    they store, ``momentum_max_N_m_s``, and the most torque they exchange with the base,
+    ``torque_max_N_m``, each (3,) per axis of the base frame Σ_b, or the bound of the norm when
+    ``momentum_norm`` / ``torque_norm`` (the three values then equal). ``momentum_max`` /
+    ``torque_max`` of a vector (…, 3): its per-axis magnitudes, or its norm."""
+
+    momentum_max_N_m_s: np.ndarray
+    torque_max_N_m: np.ndarray
+    momentum_norm: bool
+    torque_norm: bool
+
+    def _key(self):
+        return (self.momentum_max_N_m_s.tobytes(), self.torque_max_N_m.tobytes(),
+                self.momentum_norm, self.torque_norm)  # fmt: skip
+
+    def __eq__(self, other):
+        return isinstance(other, AttitudeControl) and self._key() == other._key()
+
+    def __hash__(self):
+        return hash(self._key())
+
+    @staticmethod
+    def _use(v: np.ndarray, norm: bool) -> np.ndarray:
+        v = np.asarray(v, float)
+        return np.linalg.norm(v, axis=-1, keepdims=True) if norm else np.abs(v)
+
+    def momentum_share(self, h: np.ndarray) -> np.ndarray:
+        """(…,): the largest share of its limit a momentum (…, 3) (N m s, Σ_b) takes."""
+        lim = self.momentum_max_N_m_s[:1] if self.momentum_norm else self.momentum_max_N_m_s
+        return (self._use(h, self.momentum_norm) / lim).max(axis=-1)
+
+    def torque_share(self, tau: np.ndarray) -> np.ndarray:
+        """(…,): the largest share of its limit a torque (…, 3) (N m, Σ_b) takes."""
+        lim = self.torque_max_N_m[:1] if self.torque_norm else self.torque_max_N_m
+        return (self._use(tau, self.torque_norm) / lim).max(axis=-1)
+
+    def document(self) -> dict:
+        """plan.json's description (SI, Σ_b)."""
+        def one(v, norm):
+            return float(v[0]) if norm else [float(x) for x in v]
+
+        return {
+            "momentum_max_N_m_s": one(self.momentum_max_N_m_s, self.momentum_norm),
+            "torque_max_N_m": one(self.torque_max_N_m, self.torque_norm),
+            "bounds": {"momentum": "norm" if self.momentum_norm else "per base axis",
+                       "torque": "norm" if self.torque_norm else "per base axis"},
+        }  # fmt: skip
+
+
 @dataclass(frozen=True)
 class Chain:
     """A two-sided serial chain around the base module.
@@ -138,6 +190,7 @@ class Chain:
     rows_a: tuple[Row, ...]
     rows_b: tuple[Row, ...]
     modules: tuple[Module, ...]
+    attitude_control: AttitudeControl | None = None  # the base's reaction wheels, if it has any
 
     # Derived values are computed once per chain (the solvers read them in their inner loops);
     # the arrays are read-only, so no caller can change the chain through them.
@@ -148,7 +201,8 @@ class Chain:
         pickled: string hashes differ between processes."""
         value = self.__dict__.get("_hash")
         if value is None:
-            value = hash((self.name, self.source, self.rows_a, self.rows_b, self.modules))
+            value = hash((self.name, self.source, self.rows_a, self.rows_b, self.modules,
+                          self.attitude_control))  # fmt: skip
             self.__dict__["_hash"] = value
         return value
 
@@ -298,7 +352,7 @@ def _load_chain_file(path: str, mtime_ns: int = 0, size: int = 0) -> Chain:
     doc = read_document(path, "chain")
     top = Fields(path, doc)
     expect_kind(path, doc, "chain")
-    top.reject_unknown({"name", "description", "modules", "side_a", "side_b"})
+    top.reject_unknown({"name", "description", "modules", "side_a", "side_b", "attitude_control"})
     name = top.string("name", Path(path).stem, name_kind="chain")
     rows = {}
     for side in ("a", "b"):
@@ -351,10 +405,41 @@ def _load_chain_file(path: str, mtime_ns: int = 0, size: int = 0) -> Chain:
         modules.append(Module(mname, side, link, radius, mass, inertia, com))
     if sum(m.side == "base" for m in modules) != 1:
         raise top.error("modules", 'exactly one module must have side = "base"')
-    chain = Chain(name, path, rows["a"], rows["b"], tuple(modules))
+    wheels = _read_attitude_control(top)
+    chain = Chain(name, path, rows["a"], rows["b"], tuple(modules), wheels)
     if chain.n_joints == 0:
         raise top.error("side_a", "the chain has no joints")
     return chain
+
+
+def _read_attitude_control(top: Fields) -> AttitudeControl | None:
+    """The optional ``[attitude_control]`` table: ``momentum_max_N_m_s`` and ``torque_max_N_m``,
+    each a number (the bound of the norm) or three (per axis of the base frame), positive."""
+    if not top.has("attitude_control"):
+        return None
+    table = top.table.get("attitude_control")
+    if not isinstance(table, dict):
+        raise top.error("attitude_control", "must be a table (momentum_max_N_m_s, torque_max_N_m)")
+    f = Fields(top.source, table, "attitude_control")
+    f.reject_unknown({"momentum_max_N_m_s", "torque_max_N_m"})
+
+    def limit(key: str, maximum: float, unit: str) -> tuple[np.ndarray, bool]:
+        value = f.table.get(key)
+        if isinstance(value, list):
+            v = f.array(key, (3,))
+            norm = False
+        else:
+            v = np.full(3, f.number(key))
+            norm = True
+        if not np.all((v > 0) & (v <= maximum)):
+            bad = float(v[(v <= 0) | (v > maximum)][0])
+            raise f.error(key, f"must be within 0 .. {maximum:g} {unit} (not 0), not {bad:g}")
+        v.setflags(write=False)
+        return v, norm
+
+    h, h_norm = limit("momentum_max_N_m_s", bounds.WHEEL_MOMENTUM_MAX_N_M_S, "N m s")
+    tau, tau_norm = limit("torque_max_N_m", bounds.WHEEL_TORQUE_MAX_N_M, "N m")
+    return AttitudeControl(h, tau, h_norm, tau_norm)
 
 
 def _read_mass_properties(f: Fields, radius_m: float):

@@ -248,14 +248,16 @@ def generalized_jacobian(chain: Chain, module: str) -> ca.Function:
 
 @dataclass(frozen=True)
 class MomentumMaps:
-    """:func:`momentum_maps` at N configurations: ``A_omega``, ``A_v``, ``H`` (N, 3, n) and
-    ``com_m`` (N, 3), in Σ_b, SI units (the symbolic :class:`Dynamics`' ``A_omega``, ``A_v``,
-    ``coupling``, ``com``)."""
+    """:func:`momentum_maps` at N configurations: ``A_omega``, ``A_v``, ``H`` (N, 3, n),
+    ``com_m`` (N, 3) and ``inertia_kg_m2`` (N, 3, 3): the system's inertia about its centre of
+    mass, in Σ_b, SI units (the symbolic :class:`Dynamics`' ``A_omega``, ``A_v``, ``coupling``,
+    ``com``, ``system_inertia``)."""
 
     A_omega: np.ndarray
     A_v: np.ndarray
     H: np.ndarray
     com_m: np.ndarray
+    inertia_kg_m2: np.ndarray
 
 
 @functools.lru_cache(maxsize=32)
@@ -388,4 +390,93 @@ def _momentum_maps(chain: Chain, Q: np.ndarray) -> tuple:
     H, Jc = H.transpose(0, 2, 1), Jc.transpose(0, 2, 1)  # (N, 3, n)
     A_omega = -np.linalg.solve(I_sys, H)
     A_v = skew_matrices(com) @ A_omega - Jc
-    return A_omega, A_v, H, com
+    return A_omega, A_v, H, com, I_sys
+
+
+# ---- bounds of the base's rate along a path ------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class RateBoundGeometry:
+    """What bounds the change of the held-base momentum ``h = H(q) q'`` and of the system inertia
+    along a joint path (:func:`momentum_rate_bounds`), from the chain alone (every configuration):
+
+    - ``moves`` (modules, n): joint k moves module i (it lies between the base and i)
+    - ``lever_m`` (modules, n): ``‖ρ_i − o_k‖ ≤ lever`` (the chain length from joint k's axis
+      point to module i's frame, ``√(a² + d²)`` per row, plus its centre-of-mass offset)
+    - ``offset_m`` (modules,): ``‖ρ_i − ρ_c‖ ≤ offset`` (a mass-weighted mean of such lengths)
+    - ``mass_kg``, ``inertia_norm_kg_m2`` (modules,): each module's mass and ‖I_i‖
+    - ``inertia_floor_kg_m2``: Σ λ_min(I_i), below which the system inertia's smallest
+      eigenvalue never falls (the parallel-axis terms only add)
+    """
+
+    moves: np.ndarray
+    lever_m: np.ndarray
+    offset_m: np.ndarray
+    mass_kg: np.ndarray
+    inertia_norm_kg_m2: np.ndarray
+    inertia_floor_kg_m2: float
+
+
+@functools.lru_cache(maxsize=32)
+def rate_bound_geometry(chain: Chain) -> RateBoundGeometry:
+    """The :class:`RateBoundGeometry` of ``chain``."""
+    arcs = {
+        side: np.r_[0.0, np.cumsum([np.hypot(r.a_m, r.d_m) for r in rows])]
+        for side, rows in (("a", chain.rows_a), ("b", chain.rows_b))
+    }
+    joints = [
+        (side, k)
+        for side, rows in (("a", chain.rows_a), ("b", chain.rows_b))
+        for k, row in enumerate(rows, start=1)
+        if not row.fixed
+    ]
+    mods = chain.modules
+    off = np.array([np.linalg.norm(m.com_offset_m) for m in mods])
+    side = ["a" if m.side == "base" else m.side for m in mods]
+    x = np.array([arcs[s][m.link] for s, m in zip(side, mods)])
+    moves = np.array([[m.side == s and k <= m.link for s, k in joints] for m in mods])
+    lever = np.array([[x[i] - arcs[s][k] + off[i] for s, k in joints] for i in range(len(mods))])
+    dist = np.array(
+        [[abs(x[i] - x[j]) if side[i] == side[j] else x[i] + x[j] for j in range(len(mods))]
+         for i in range(len(mods))]
+    ) + off[:, None] + off[None, :]  # fmt: skip
+    mass = np.array([float(m.mass_kg) for m in mods])
+    inertia = [np.asarray(m.inertia_kg_m2, float) for m in mods]
+    return RateBoundGeometry(
+        moves=moves,
+        lever_m=np.where(moves, lever, 0.0),
+        offset_m=dist @ mass / mass.sum(),
+        mass_kg=mass,
+        inertia_norm_kg_m2=np.array([np.linalg.norm(I, 2) for I in inertia]),
+        inertia_floor_kg_m2=float(sum(np.linalg.eigvalsh(I)[0] for I in inertia)),
+    )
+
+
+def momentum_rate_bounds(
+    geometry: RateBoundGeometry, rate: np.ndarray, curvature: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of ``‖dh/ds‖`` (N m s per unit s²) and ``‖dI_sys/ds‖`` (kg m² per unit s) on
+    intervals of a joint path ``q(s)`` on which ``|q'_k| ≤ rate[:, k]`` (K, n) and everywhere
+    ``|q''_k| ≤ curvature[k]`` (n,), whatever the configuration.
+
+    With the base held (Σ_b), module i turns at ``ω_i = Σ z_k q'_k`` (``|ω_i| ≤ W_i = Σ V_k``
+    over the joints that move it, ``|ω̇_i| ≤ Σ A_k + W_i²``: an axis turns with the joints
+    before it) and its centre of mass moves at ``|ṗ_i| ≤ U_i = Σ V_k lever_ik``, accelerating
+    at ``|p̈_i| ≤ 3 W_i U_i + Σ A_k lever_ik``. ``h = Σ m_i r_i × ṗ_i + I_i ω_i`` (r_i from the
+    centre of mass) changes by ``Σ m_i r_i × p̈_i + ω_i × I_i ω_i + I_i ω̇_i`` (``Σ m_i ṙ_i × ṗ_i
+    = −ṗ_c × M ṗ_c = 0``); ``I_sys = Σ R_i I_i R_iᵀ − m_i [r_i]×²`` by at most
+    ``Σ 2‖I_i‖ W_i + 2 m_i ‖r_i‖ (U_i + Ū)``, ``Ū`` the mass-weighted mean of the U_i."""
+    g = geometry
+    V = np.atleast_2d(np.asarray(rate, float))
+    A = np.asarray(curvature, float)
+    mv = g.moves.astype(float)
+    W = V @ mv.T  # (K, modules)
+    U = V @ g.lever_m.T
+    alpha = (mv @ A)[None, :] + W**2
+    acc = 3 * W * U + (g.lever_m @ A)[None, :]
+    m, rbar, Inorm = g.mass_kg, g.offset_m, g.inertia_norm_kg_m2
+    h_rate = (m * rbar * acc + Inorm * (W**2 + alpha)).sum(axis=1)
+    U_mean = U @ m / m.sum()
+    I_rate = (2 * Inorm * W + 2 * m * rbar * (U + U_mean[:, None])).sum(axis=1)
+    return h_rate, I_rate

@@ -9,6 +9,7 @@ linear and angular momentum zero to 1e-9 of their scale.
 import math
 import re
 
+import casadi as ca
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -180,7 +181,7 @@ def test_equal_modules_rotation_does_not_depend_on_the_mass(tmp_path, chain):
 
 @pytest.mark.parametrize("fields", [{}, {"com_offset": True}])
 def test_the_numeric_momentum_map_is_the_symbolic_one(tmp_path, chain, fields):
-    """momentum_maps (numpy, no symbolic build) gives the symbolic model's A_omega, A_v, H and
+    """momentum_maps (numpy, no symbolic build) gives the symbolic model's A_omega, A_v, H, system inertia and
     centre of mass at random configurations, also with a module whose centre of mass is off its
     frame and whose inertia is not diagonal."""
     from smsrs_plan.model.dynamics import momentum_maps
@@ -202,6 +203,8 @@ def test_the_numeric_momentum_map_is_the_symbolic_one(tmp_path, chain, fields):
     for k, q in enumerate(Q):
         Aw, Av, com = (np.array(v) for v in dyn.map_function(q))
         H = np.array(dyn.hold_function(q))
-        for got, want in ((mm.A_omega[k], Aw), (mm.A_v[k], Av), (mm.H[k], H)):
+        I_sys = np.array(ca.Function("I", [dyn.kin.q], [dyn.system_inertia])(q))
+        for got, want in ((mm.A_omega[k], Aw), (mm.A_v[k], Av), (mm.H[k], H),
+                          (mm.inertia_kg_m2[k], I_sys)):  # fmt: skip
             np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
         np.testing.assert_allclose(mm.com_m[k], com.ravel(), rtol=0, atol=1e-13)
