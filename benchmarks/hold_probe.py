@@ -16,11 +16,13 @@ def main():
             k, v = a.split("=")
             kw[k] = eval(v)
     verbose = "-v" in sys.argv
+    if verbose:
+        import logging; logging.basicConfig(level=logging.DEBUG, format="%(message)s")
     res = []
     for r in rows:
         if r["label"] not in which and "all" not in which and not any(r["label"].startswith(w.rstrip("*")) for w in which if w.endswith("*")):
             continue
-        out = hold_attitude_path(chain, r["q0"], r["q1"], waypoints_rad=None if r["direct"] else r["W"], log=print if verbose else None, **kw)
+        out = hold_attitude_path(chain, r["q0"], r["q1"], waypoints_rad=None if r["direct"] else r["W"], **kw)
         tr = plan_along_path(out.candidate, chain, check=False)
         ratio = tr.duration_s / r["free_duration"]
         b = out.band

@@ -11,7 +11,8 @@ The satellite floats free with zero momentum, so the base turns at ``ω_b = A_ω
   attitude is integrated, as basis matrices of the control points.
 - :func:`end_rotation`: the end attitude (relative to the start) and ∂θ/∂P, θ its right
   perturbation; :func:`rotations_along`: the attitude after every step and the same derivative
-  for each (the rows a problem that bounds the attitude along the way needs).
+  for each (the rows a problem that bounds the attitude along the way needs);
+  :func:`rates_along`: the base's turn per step at the Gauss points and its derivative.
 
 Rotations as 3x3 matrices (Σ_b components to the start attitude's frame), angles in radians.
 """
@@ -39,6 +40,8 @@ __all__ = [
     "end_rotation",
     "right_jacobian",
     "right_jacobian_inv",
+    "right_jacobians_inv",
+    "rates_along",
     "rotations_along",
 ]
 
@@ -63,6 +66,16 @@ def right_jacobian_inv(r: np.ndarray) -> np.ndarray:
     else:
         c = 1 / th**2 - (1 + math.cos(th)) / (2 * th * math.sin(th))
     return np.eye(3) + 0.5 * K + c * (K @ K)
+
+
+def right_jacobians_inv(r: np.ndarray) -> np.ndarray:
+    """:func:`right_jacobian_inv` of rotation vectors (N, 3) at once (N, 3, 3)."""
+    th = np.linalg.norm(r, axis=1)
+    small = th < 1e-6
+    t = np.where(small, 1.0, th)
+    c = np.where(small, 1 / 12, 1 / t**2 - (1 + np.cos(t)) / (2 * t * np.sin(t)))
+    K = skew_matrices(r)
+    return np.eye(3) + 0.5 * K + c[:, None, None] * (K @ K)
 
 
 # ---- compiled model functions ------------------------------------------------------------------
@@ -166,14 +179,18 @@ class MagnusGrid:
 _MAGNUS_C = math.sqrt(3) / 12
 
 
+def _rates(model: AttitudeModel, grid: MagnusGrid, P: np.ndarray):
+    """The model's A, ∂(A v)/∂q at the Gauss points (2N, 3, n) and the rates u = A q' h (2N, 3)."""
+    V = grid.at_d @ P
+    A, D = model.omega_at(grid.at @ P, V)
+    return A, D, np.einsum("kij,kj->ki", A, V)
+
+
 def _steps(model: AttitudeModel, grid: MagnusGrid, P: np.ndarray):
     """Per Magnus step k: its rotation vector w_k (N, 3), and the model's A, ∂(A v)/∂q at the
     Gauss points (2N, 3, n), their rates u (2N, 3)."""
     N = grid.n_steps
-    Q = grid.at @ P
-    V = grid.at_d @ P
-    A, D = model.omega_at(Q, V)
-    u = np.einsum("kij,kj->ki", A, V)
+    A, D, u = _rates(model, grid, P)
     u1, u2 = u[:N], u[N:]
     w = (u1 + u2) / 2 + _MAGNUS_C * np.cross(u1, u2)
     return w, A, D, u1, u2
@@ -207,6 +224,17 @@ def end_rotation(model: AttitudeModel, grid: MagnusGrid, P: np.ndarray, jacobian
     U, W = _through_steps(grid, T, A, D, u1, u2)
     J = np.einsum("ki,kaj->aij", grid.at, U) + np.einsum("ki,kaj->aij", grid.at_d, W)
     return R_end, J
+
+
+def rates_along(model: AttitudeModel, grid: MagnusGrid, P: np.ndarray, jacobian: bool):
+    """The base's turn per step at the Gauss points, ``u = A_ω(q(s)) q'(s)·h`` (2N, 3: first
+    every step's first point, then every second), and with ``jacobian`` ∂u/∂P (2N, 3, M+1, n):
+    ``δu = ∂(A_ω v)/∂q δq + A_ω δv``. Small everywhere, they keep the base still (the reaction
+    null space)."""
+    A, D, u = _rates(model, grid, P)
+    if not jacobian:
+        return u, None
+    return u, np.einsum("ki,kaj->kaij", grid.at, D) + np.einsum("ki,kaj->kaij", grid.at_d, A)
 
 
 def rotations_along(model: AttitudeModel, grid: MagnusGrid, P: np.ndarray, jacobian: bool):

@@ -28,10 +28,26 @@ import numpy as np
 
 from ...model.chain import Chain
 from ...model.rotations import matrix_to_rotvec
-from .magnus import MagnusGrid, attitude_model, end_rotation, right_jacobian_inv
+from .magnus import (
+    MagnusGrid,
+    attitude_model,
+    end_rotation,
+    rates_along,
+    right_jacobian_inv,
+    right_jacobians_inv,
+    rotations_along,
+)
 from .spline import SplinePath, basis
 
-__all__ = ["AttitudeProblem", "ClearanceRows", "Iterate", "TimeSurrogate", "damping_metric"]
+__all__ = [
+    "AttitudeProblem",
+    "ClearanceRows",
+    "HoldIterate",
+    "HoldProblem",
+    "Iterate",
+    "TimeSurrogate",
+    "damping_metric",
+]
 
 
 def _pnorm_terms(U: np.ndarray, p: int):
@@ -258,3 +274,119 @@ class AttitudeProblem:
         J = right_jacobian_inv(r) @ J[:, self.var, :].reshape(3, -1)
         T, gT, HT = self.objective(x)
         return Iterate(x, r, J, c, Gc, T, gT, HT, float(np.linalg.norm(r)))
+
+
+# ---- hold: the attitude within a band along the whole path ---------------------------------
+
+
+@dataclass
+class HoldIterate:
+    """The hold problem's values at one decision ``x``: the attitude after each Magnus step
+    ``th`` (N, 3, rotation vectors, rad; the start is the identity) and their norms ``nrm``,
+    the largest along the way ``e``, the end's residual ``r_end`` (against the problem's
+    ``end_goal``) and its largest component ``end``; the clearances ``c``, ``Gc``; with
+    derivatives ``G`` (N, 3, x.size) of the attitudes, ``J_end`` (3, x.size), the time
+    surrogate ``T``, ``gT``, ``HT``; for the reactionless phase the rates ``u`` (2N, 3) and
+    ``Ju`` (2N·3, x.size) instead."""
+
+    x: np.ndarray
+    th: np.ndarray
+    nrm: np.ndarray
+    e: float
+    r_end: np.ndarray
+    end: float
+    c: np.ndarray
+    Gc: np.ndarray
+    G: np.ndarray | None = None
+    J_end: np.ndarray | None = None
+    T: float = math.nan
+    gT: np.ndarray | None = None
+    HT: np.ndarray | None = None
+    u: np.ndarray | None = None
+    Ju: np.ndarray | None = None
+
+
+class HoldProblem:
+    """The deformation of ``base_path``'s interior control points (the decision ``x``) along
+    which the base stays within ``band_rad`` of its start attitude after every one of the
+    ``n_steps`` Magnus steps and ends on it (``end_goal``, the identity but for defect
+    correction), keeping the clearance rows (:class:`ClearanceRows`) and the joint limits (box
+    bounds), with the time surrogate as its objective (:class:`TimeSurrogate`, of the same
+    ``n_time`` and ``p_norm`` as keep's) and ``W`` (:func:`damping_metric`, scaled to a largest
+    diagonal of 1) as the metric of its steps."""
+
+    def __init__(self, chain: Chain, base_path: SplinePath, *, band_rad, compiled, n_steps,
+                 n_clear, margin_m, buffer_m, band_m, max_rows, n_time=64, p_norm=8):  # fmt: skip
+        self.chain = chain
+        self.model = attitude_model(chain, compiled)
+        self.n = chain.n_joints
+        self.degree = deg = base_path.degree
+        self.P0 = P0 = base_path.control_points_rad
+        self.var = np.arange(1, len(P0) - 1)
+        self.m = self.var.size
+        self.grid = MagnusGrid(len(P0), deg, n_steps)
+        knots = self.grid.knots
+        self.band = float(band_rad)
+        self.end_goal = np.eye(3)
+        self.objective = TimeSurrogate(chain, knots, deg, P0, self.var, n_time=n_time,
+                                       p_norm=p_norm, jerk_term=True)  # fmt: skip
+        W = damping_metric(chain, knots, deg, P0, self.var, self.objective.T0)
+        self.W = W / np.max(np.diag(W))
+        self.x_base = P0[self.var].ravel().copy()
+        self.lo = np.tile(chain.q_min_rad, self.m)
+        self.hi = np.tile(chain.q_max_rad, self.m)
+        self.clearance = ClearanceRows(knots, deg, self.var, n_clear=n_clear,
+                                       n_pairs=self.model.n_pairs, margin_m=margin_m,
+                                       buffer_m=buffer_m, band_m=band_m, max_rows=max_rows)  # fmt: skip
+        self.evaluations = 0
+
+    def full(self, x: np.ndarray) -> np.ndarray:
+        """All control points (M + 1, n) of the decision x."""
+        P = self.P0.copy()
+        P[self.var] = x.reshape(self.m, self.n)
+        return P
+
+    def path(self, x: np.ndarray) -> SplinePath:
+        return SplinePath(self.full(x), self.degree)
+
+    def _free(self, J: np.ndarray) -> np.ndarray:
+        """Derivatives (K, 3, M+1, n) with respect to the decision's rows only (K, 3, m·n)."""
+        return J[:, :, self.var, :].reshape(J.shape[0], 3, -1)
+
+    def _values(self, x: np.ndarray, jacobian: bool):
+        self.evaluations += 1
+        P = self.full(x)
+        R, J = rotations_along(self.model, self.grid, P, jacobian)
+        th = matrix_to_rotvec(R)
+        nrm = np.linalg.norm(th, axis=1)
+        r_end = matrix_to_rotvec(self.end_goal.T @ R[-1])
+        c, Gc = self.model.clearance_at(self.clearance.at @ P)
+        it = HoldIterate(x, th, nrm, float(nrm[:-1].max(initial=0.0)), r_end,
+                         float(np.abs(r_end).max()), c, Gc)  # fmt: skip
+        return it, P, J
+
+    def evaluate(self, x: np.ndarray) -> HoldIterate:
+        """Everything at x with the attitudes' and the end's derivatives and the objective."""
+        it, _, J = self._values(x, True)
+        eps = self._free(J)
+        it.G = np.einsum("kab,kbx->kax", right_jacobians_inv(it.th), eps)
+        it.J_end = right_jacobian_inv(it.r_end) @ eps[-1]
+        it.T, it.gT, it.HT = self.objective(x)
+        return it
+
+    def rates(self, x: np.ndarray) -> HoldIterate:
+        """The attitudes and clearances at x with the rates and their derivative."""
+        it, P, _ = self._values(x, False)
+        u, Ju = rates_along(self.model, self.grid, P, True)
+        it.u, it.Ju = u, self._free(Ju).reshape(-1, self.m * self.n)
+        return it
+
+    def rows(self, it: HoldIterate, band_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """The clearance rows in play (``C δ ≥ f``) once the samples within ``band_m`` of
+        margin + buffer have joined them."""
+        self.clearance.watch(it.c, band_m)
+        return self.clearance.rows(it.c, it.Gc)
+
+    def floor_ok(self, it: HoldIterate, new: HoldIterate) -> bool:
+        """No clearance sample of ``new`` within the margin, or closer than in ``it``."""
+        return min_clearance(new.c) >= min(self.clearance.margin, min_clearance(it.c))
