@@ -19,6 +19,7 @@ if __name__ == "__main__":  # python -m smsrs_plan.cli: the interrupt policy bef
 
 import argparse
 import contextlib
+import dataclasses
 import io
 import json
 import logging
@@ -46,7 +47,8 @@ EXIT_CODES = {
     "met, the answer is the best compromise; plan --strict: the same, and nothing is written; "
     "simulate: the physics engine's replay differs from the plan (base attitude by more than "
     f"{sim.ATTITUDE_TOL_DEG:g} deg, position {sim.POSITION_TOL_M * 1e3:g} mm, a joint "
-    f"{sim.TRACKING_TOL_DEG:g} deg)",
+    f"{sim.TRACKING_TOL_DEG:g} deg), or the base of a hold plan leaves the band by more than "
+    f"{sim.EXCURSION_TOL_DEG:g} deg",
     EXIT_INPUT: "bad input: one line names the file or option, the field and what is wrong",
     EXIT_NO_PLAN: "plan: no collision-free plan exists (nothing is written)",
     EXIT_OUTPUT: "an output cannot be written (one line: which path, why; nothing is written)",
@@ -239,25 +241,37 @@ def _count(maximum: int):
 _seed = _whole_number(0, "must not be negative", bounds.SEED_MAX)
 
 
-def _option_type(name: str):
-    """An argparse type for option ``name`` of PlanOptions: the text parsed as the option's kind,
-    then checked by the option's own check (one rule for the API and the command line)."""
+def _option_type(name: str, scale: float = 1.0):
+    """An argparse type for option ``name`` of PlanOptions: the text parsed as the option's kind
+    (times ``scale``: a value in degrees for a field in radians), then checked by the option's
+    own check (one rule for the API and the command line)."""
     from .planning.options import check_option, option_kind
 
     kind = option_kind(name)
 
     def parse(text: str):
         try:
-            value = int(text) if kind in ("seed", "count") else float(text)
+            value = int(text) if kind in ("seed", "count") else float(text) * scale
         except ValueError:
             what = "a whole number" if kind in ("seed", "count") else "a number"
             raise argparse.ArgumentTypeError(f"must be {what}, not {_short(text)}") from None
         try:
             return check_option(name, value)
         except (TypeError, ValueError) as err:
-            raise argparse.ArgumentTypeError(str(err).removeprefix(f"{name} ")) from None
+            message = str(err).removeprefix(f"{name} ")
+            if scale != 1.0:  # the bounds in the command line's unit
+                message = f"must be within {_bound(name, 'minimum', scale)} .. {_bound(name, 'maximum', scale)}, not {text}"
+            raise argparse.ArgumentTypeError(message) from None
 
     return parse
+
+
+def _bound(name: str, which: str, scale: float) -> str:
+    """Option ``name``'s ``which`` bound (``minimum``/``maximum``) in the command line's unit."""
+    from .planning.options import PlanOptions
+
+    meta = {f.name: f.metadata for f in dataclasses.fields(PlanOptions)}[name]
+    return f"{meta[which] / scale:g}"
 
 
 def _add_plan_options(
@@ -288,15 +302,17 @@ def _add_plan_options(
             )  # fmt: skip
         else:
             metavar = {"real": "SECONDS" if name.endswith("_s") else "METRES"}.get(spec.kind or "")
+            if name.endswith("_rad"):
+                metavar = "DEGREES"
             parser.add_argument(
-                spec.flag, dest=name, type=_option_type(name), default=default, metavar=metavar,
-                help=text,
+                spec.flag, dest=name, type=_option_type(name, spec.scale), default=default,
+                metavar=metavar, help=text,
             )  # fmt: skip
 
 
 _IK_OPTIONS = ["method", "seed", "iterations", "time_budget_s", "clearance_margin_m"]
 _PLAN_OPTIONS = [*_IK_OPTIONS, "ik_select", "path_method", "trajectory", "dt_s", "base_attitude",
-                 "strict"]  # fmt: skip
+                 "attitude_band_rad", "strict"]  # fmt: skip
 
 
 def _plan_options(args: argparse.Namespace):
@@ -534,9 +550,11 @@ def build_parser() -> argparse.ArgumentParser:
         "plan's chain, a free base, zero gravity, no contacts, the joints driven along "
         "trajectory.csv by joint torques alone) and compare the base's final attitude and "
         "position with plan.json, its attitude with trajectory.csv's; report the joints' "
-        "tracking error and the momentum drift. Exit 1 when they differ by more than "
-        f"{sim.ATTITUDE_TOL_DEG:g} deg / {sim.POSITION_TOL_M * 1e3:g} mm (needs pip install "
-        "'smsrs-plan[sim]').",
+        "tracking error, the momentum drift and the base's largest angle from its start "
+        "attitude over every step of the replay. Exit 1 when they differ by more than "
+        f"{sim.ATTITUDE_TOL_DEG:g} deg / {sim.POSITION_TOL_M * 1e3:g} mm, or when the base of a "
+        f"hold plan leaves its band by more than {sim.EXCURSION_TOL_DEG:g} deg (needs pip "
+        "install 'smsrs-plan[sim]').",
     )
     simulate.add_argument(
         "plan_dir", metavar="PLAN_DIR", help="a folder written by smsrs-plan plan"

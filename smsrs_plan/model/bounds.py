@@ -74,6 +74,10 @@ MASS_MAX_KG = 1e5  # .. 100 t (the International Space Station's modules are ~20
 # over this whole range (benchmarks/mass_extremes.py: k from 1e-12 m to 1e6 m, masses 1 g ..
 # 100 t, uneven ones); it breaks down (overflow: zero or NaN base motion, exit 0 before this
 # bound) only for moments near 1e103 kg m², far outside.
+# --attitude-band-deg of --base-attitude hold: below 0.01 deg the attitude would have to be held
+# closer than the integration's own accuracy allows; above 90 deg a band bounds nothing keep does not
+ATTITUDE_BAND_MIN_RAD = math.radians(0.01)
+ATTITUDE_BAND_MAX_RAD = math.radians(90.0)
 # the base's reaction wheels (a chain file's attitude_control): momentum and torque per base axis
 # or of the norm; above 100 kN m s the "wheels" would be a space station's control moment gyros
 WHEEL_MOMENTUM_MAX_N_M_S = 1e5

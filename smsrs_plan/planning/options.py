@@ -13,6 +13,7 @@ from :mod:`smsrs_plan.search.registry`, which imports none either.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -49,7 +50,7 @@ IK_SELECT = ("nearest", "best")
 # OMPL RRTConnect (detour.py), the same then shortened by IPOPT, or CasADi alone (pathopt.py)
 PATH_METHODS = ("detour", "detour+shorten", "pathopt")
 TRAJECTORY_MODES = ("nonstop", "rest-to-rest")
-BASE_ATTITUDE_MODES = ("free", "keep", "target")
+BASE_ATTITUDE_MODES = ("free", "keep", "target", "hold")
 
 
 def _ik_methods() -> tuple[str, ...]:
@@ -192,6 +193,17 @@ class PlanOptions:
         flag="--base-attitude",
         choices=BASE_ATTITUDE_MODES,
     )
+    attitude_band_rad: float = _option(
+        math.radians(1.0),
+        "hold: the band (deg) within which the base stays of its start attitude at every "
+        "instant of the motion, certified between the samples (default 1); the motion ends "
+        "within 0.01 deg of the start attitude",
+        flag="--attitude-band-deg",
+        kind="real",
+        minimum=bounds.ATTITUDE_BAND_MIN_RAD,
+        maximum=bounds.ATTITUDE_BAND_MAX_RAD,
+        scale=math.pi / 180,  # the command line's value is in degrees
+    )
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -247,7 +259,9 @@ def option_kind(name: str) -> str | None:
 @dataclass(frozen=True)
 class OptionSpec:
     """One command-line option of ``plan``: the field ``name`` of PlanOptions, its ``flag``,
-    ``default``, ``choices`` (None: any value its check accepts), ``kind`` and ``help``."""
+    ``default``, ``choices`` (None: any value its check accepts), ``kind``, ``help`` and
+    ``scale``: the field's value per unit of the command line's (π/180 for an angle given in
+    degrees, 1 else)."""
 
     name: str
     flag: str
@@ -255,6 +269,7 @@ class OptionSpec:
     choices: tuple[str, ...] | None
     kind: str | None
     help: str
+    scale: float = 1.0
 
 
 def option_specs() -> list[OptionSpec]:
@@ -273,6 +288,7 @@ def option_specs() -> list[OptionSpec]:
                 choices=tuple(choices() if callable(choices) else choices) if choices else None,
                 kind=meta.get("kind"),
                 help=meta["help"]() if callable(meta["help"]) else meta["help"],
+                scale=float(meta.get("scale", 1.0)),
             )
         )
     return out

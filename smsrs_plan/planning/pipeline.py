@@ -50,6 +50,7 @@ from .attitude.physics import (
     rotation_angle_deg,
     target_attitude,
 )
+from .attitude.hold import hold_attitude_path
 from .attitude.smooth import smooth_attitude_path
 from .endpoints import Endpoint, Endpoints, resolve_endpoints
 from .motion_check import MotionCheck, check_segment, reported_pairs, sampled_collision
@@ -297,11 +298,13 @@ def free_floating_motion(
     options: PlanOptions,
 ) -> FreeFloatingMotion:
     """The base's motion along the timed motion; with ``base_attitude`` keep or target, the
-    smooth base-attitude path (:func:`~smsrs_plan.planning.attitude.smooth.smooth_attitude_path`, near
-    the free path: the straight segment or the detour) timed along itself
-    (:func:`~smsrs_plan.planning.timing.along_path.plan_along_path`), whose executed end attitude must be
-    within :data:`~smsrs_plan.planning.attitude.physics.ATTITUDE_TOL_DEG` of the goal
-    (PlanningError otherwise, its one line ending with the hint ``--base-attitude free``)."""
+    smooth base-attitude path (:func:`~smsrs_plan.planning.attitude.smooth.smooth_attitude_path`,
+    near the free path: the straight segment or the detour), with hold the path that keeps the
+    base within ``attitude_band_rad`` all along
+    (:func:`~smsrs_plan.planning.attitude.hold.hold_attitude_path`), timed along itself
+    (:func:`~smsrs_plan.planning.timing.along_path.plan_along_path`), whose executed end attitude
+    must be within :data:`~smsrs_plan.planning.attitude.physics.ATTITUDE_TOL_DEG` of the goal
+    (PlanningError otherwise, its one line ending with a hint)."""
     t0 = time.perf_counter()
     chain, mode = ends.chain, options.base_attitude
     T0 = _start_pose(ends.start)
@@ -314,29 +317,62 @@ def free_floating_motion(
     if mode == "free":
         return free
     t_a = time.perf_counter()
-    if mode == "keep":
+    if mode in ("keep", "hold"):
         R_goal, matches = R0, "the base's attitude at the start"
         change = np.eye(3)  # keeping an attitude does not depend on where the base starts
     else:
         R_goal, matches = target_attitude(chain, ends.goal.case, conf.q_goal_rad)
         change = R0.T @ R_goal
-    margin = options.clearance_margin_m
-    hint = "; --base-attitude free plans without it"
-    with progress(f"base-attitude path ({mode})"):
-        ap = smooth_attitude_path(
-            chain, conf.q_start_rad, conf.q_goal_rad, attitude_change=change,
-            waypoints_rad=path.waypoints_rad, clearance_margin_m=margin,
-        )  # fmt: skip
-    if not ap.success:
-        raise PlanningError(f"--base-attitude {mode}: {ap.message}{hint}")
+    ap, hint = _attitude_path(chain, conf, path, options, change)
     waypoints = path.waypoints_rad
     free_ref = {
         "duration_s": float(timed.trajectory.duration_s),
         "path_joint_motion_deg": float(np.degrees(np.abs(np.diff(waypoints, axis=0)).sum())),
         "base_attitude_change_deg": rotation_angle_deg(R0.T @ report.R_final),
         "goal_attitude_error_deg": rotation_angle_deg(R_goal.T @ report.R_final),
+        "largest_excursion_deg": float(report.poses.attitude_change_deg.max()),
     }
-    # the smooth path timed along itself: q(t) = path(s(t)) exactly, so the attitude is kept
+    traj, report = _timed_along(chain, ap, options, R0, p0, R_goal, mode, hint)
+    report.update(R_start=R0, p_start_m=p0, R_goal=R_goal, goal_matches=matches,
+                  attitude_path=ap, free_reference=free_ref)  # fmt: skip
+    ends_only = np.vstack([conf.q_start_rad, conf.q_goal_rad])  # a smooth path has no corners
+    return FreeFloatingMotion(ends_only, traj, traj.timed_check, ap.check, report, free.seconds,
+                              time.perf_counter() - t_a)  # fmt: skip
+
+
+def _attitude_path(chain: Chain, conf: Configurations, path: MotionPath, options: PlanOptions,
+                   change: np.ndarray) -> tuple[Result, str]:  # fmt: skip
+    """The smooth path of ``options.base_attitude`` (keep, target: the end attitude; hold: the
+    band all along) near the free path, and the hint a refusal ends with; PlanningError when
+    there is none."""
+    mode, margin = options.base_attitude, options.clearance_margin_m
+    with progress(f"base-attitude path ({mode})"):
+        if mode == "hold":
+            hint = (
+                "; a wider --attitude-band-deg, --base-attitude keep (the base ends where it "
+                "started) or reaction wheels in the chain file (attitude_control) plan it"
+            )
+            ap = hold_attitude_path(
+                chain, conf.q_start_rad, conf.q_goal_rad, band_rad=options.attitude_band_rad,
+                waypoints_rad=path.waypoints_rad, clearance_margin_m=margin,
+            )  # fmt: skip
+        else:
+            hint = "; --base-attitude free plans without it"
+            ap = smooth_attitude_path(
+                chain, conf.q_start_rad, conf.q_goal_rad, attitude_change=change,
+                waypoints_rad=path.waypoints_rad, clearance_margin_m=margin,
+            )  # fmt: skip
+    if not ap.success:
+        raise PlanningError(f"--base-attitude {mode}: {ap.message}{hint}")
+    return ap, hint
+
+
+def _timed_along(chain: Chain, ap: Result, options: PlanOptions, R0, p0, R_goal, mode: str,
+                 hint: str) -> tuple[TrajectoryResult, Result]:  # fmt: skip
+    """The smooth path timed along itself (``q(t) = path(s(t))`` exactly, so the attitude is
+    the path's), certified, and the base's motion along it; PlanningError when the timed
+    motion is not certified or ends beyond the tolerance."""
+    margin = options.clearance_margin_m
     traj = plan_along_path(ap.path, chain, dt_s=options.dt_s, clearance_margin_m=margin)
     if not traj.timed_check.success:
         raise PlanningError(
@@ -351,11 +387,7 @@ def free_floating_motion(
             f"attitude (tolerance {ATTITUDE_TOL_DEG:g} deg; the smooth path ends "
             f"{ap.attitude_error_deg:.2g} deg from it){hint}"
         )
-    report.update(R_start=R0, p_start_m=p0, R_goal=R_goal, goal_matches=matches,
-                  attitude_path=ap, free_reference=free_ref)  # fmt: skip
-    ends_only = np.vstack([conf.q_start_rad, conf.q_goal_rad])  # a smooth path has no corners
-    return FreeFloatingMotion(ends_only, traj, traj.timed_check, ap.check, report, free.seconds,
-                              time.perf_counter() - t_a)  # fmt: skip
+    return traj, report
 
 
 # ---- the plan ---------------------------------------------------------------------------

@@ -48,10 +48,11 @@ from ..model.dynamics import mass_properties
 from ..model.files import Fields, InputError, document_kind, read_document, resolve_file
 from ..model.result import Result
 from ..model.rotations import rotation_angle_deg
-from . import ATTITUDE_TOL_DEG, POSITION_TOL_M, TRACKING_TOL_DEG
+from . import ATTITUDE_TOL_DEG, EXCURSION_TOL_DEG, POSITION_TOL_M, TRACKING_TOL_DEG
 
 __all__ = [
     "ATTITUDE_TOL_DEG",
+    "EXCURSION_TOL_DEG",
     "POSITION_TOL_M",
     "TRACKING_TOL_DEG",
     "MAX_STEP_S",
@@ -338,6 +339,18 @@ def mujoco_model(chain: Chain, *, step_s: float = MAX_STEP_S):
     return model, base_qpos, base_dofs, joint_qpos, joint_dofs
 
 
+def _band_deg(plan: PlanFolder) -> float | None:
+    """The band a hold plan keeps (plan.json's ``free_floating.hold.band_deg``), None for
+    another plan; InputError for a band that is not a positive number."""
+    hold = plan.document["free_floating"].get("hold")
+    if hold is None:
+        return None
+    if not isinstance(hold, dict):
+        raise InputError(plan.path / "plan.json", "free_floating.hold", "must be a table")
+    f = Fields(plan.path / "plan.json", hold, "free_floating.hold")
+    return f.number("band_deg", minimum=0.0, maximum=180.0, unit="deg")
+
+
 def _quat_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angles (deg) between rows of unit quaternions ``a`` and ``b`` (w, x, y, z): of ``a⁻¹ b``,
     from its vector part (accurate for small angles, where 1 - |a·b| rounds to 0)."""
@@ -419,6 +432,8 @@ def simulate_plan(
     com = np.empty((K, 3))
     torque = np.zeros(K)
     base_force = np.zeros(K)
+    excursion = 0.0  # the base's largest angle from its start attitude over every step
+    q_start = data.qpos[bq[3:]].copy()
     previous = mj.get_mjcb_control()
     mj.set_mjcb_control(control)
     try:
@@ -426,6 +441,7 @@ def simulate_plan(
             if k:
                 for _ in range(n_sub):
                     mj.mj_step(model, data)
+                    excursion = max(excursion, _quat_angle_deg(q_start[None], data.qpos[None, bq[3:]])[0])
             # mj_step leaves the derived quantities of the state before its last step
             mj.mj_forward(model, data)
             if raised:
@@ -480,6 +496,13 @@ def simulate_plan(
             f"(tolerance {TRACKING_TOL_DEG:g} deg)"
         )
     ff = plan.document["free_floating"]
+    band = _band_deg(plan)
+    if band is not None and not excursion <= band + EXCURSION_TOL_DEG:
+        failures.append(
+            f"the base turns up to {excursion:.3g} deg from its start attitude, beyond the "
+            f"{band:g} deg band the plan holds (plan.json's free_floating.hold.band_deg; "
+            f"tolerance {EXCURSION_TOL_DEG:g} deg)"
+        )
     return SimulationReport(
         plan_dir=str(plan.path),
         chain=chain.name,
@@ -494,6 +517,8 @@ def simulate_plan(
         joint_tracking_error_max_deg=float(tracking.max()),
         joint_error_final_deg=final_error,
         base_attitude_change_deg=rotation_angle_deg(plan.R_start.T @ R_end),
+        base_largest_excursion_deg=float(excursion),
+        band_deg=band,
         planned_base_attitude_change_deg=rotation_angle_deg(plan.R_start.T @ plan.R_final),
         base_position_change_m=float(np.linalg.norm(p_sim[-1] - p_sim[0])),
         momentum={
@@ -505,6 +530,7 @@ def simulate_plan(
         },
         peak_joint_torque_N_m=float(torque.max()),
         tolerances={
+            "excursion_beyond_band_deg": EXCURSION_TOL_DEG,
             "attitude_deg": ATTITUDE_TOL_DEG,
             "position_m": POSITION_TOL_M,
             "joint_tracking_deg": TRACKING_TOL_DEG,
@@ -535,6 +561,9 @@ def describe_simulation(rep: SimulationReport) -> str:
         f"(turn {rep.base_attitude_change_deg:.4f} deg, planned "
         f"{rep.planned_base_attitude_change_deg:.4f}), at most "
         f"{rep.base_attitude_error_max_deg:.3g} deg along the samples",
+        f"  base attitude from its start: at most {rep.base_largest_excursion_deg:.3g} deg over "
+        f"every step of the replay"
+        + (f" (the plan holds it within {rep.band_deg:g} deg)" if rep.band_deg is not None else ""),
         f"  base position: final {rep.base_position_error_final_m * 1e3:.3g} mm from the plan "
         f"(moves {rep.base_position_change_m * 1e3:.1f} mm)",
         f"  joints: tracking error at most {rep.joint_tracking_error_max_deg:.3g} deg, final "

@@ -244,6 +244,17 @@ def _free_floating(res: PlanResult) -> dict:
             "iterations": ap.iterations,
             "timing_s": ap.timing_s,
         }
+        if res.options.base_attitude == "hold":
+            doc["hold"] = {
+                "band_deg": math.degrees(res.options.attitude_band_rad),
+                "largest_excursion_deg": float(ff.poses.attitude_change_deg.max()),
+                "path_certified_excursion_deg": math.degrees(ap.band.bound_rad),
+                "path_sampled_excursion_deg": math.degrees(ap.band.sampled_max_rad),
+                "what": "largest_excursion_deg: the base's largest angle from its start attitude "
+                "over the trajectory's samples (integrated along them); path_certified: a bound "
+                "over every point of the path the motion follows exactly (certified between "
+                "checked points, as the clearance is), path_sampled: the largest checked",
+            }
         doc["free_reference"] = ff.free_reference
     return doc
 

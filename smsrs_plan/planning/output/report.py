@@ -118,6 +118,13 @@ def _describe_free_floating(res: PlanResult) -> list[str]:
             f"{fr['goal_attitude_error_deg']:.2f} deg from it)"
         )
         ap = ff.attitude_path
+        if res.options.base_attitude == "hold":
+            lines.append(
+                f"  held within {ff.poses.attitude_change_deg.max():.3g} deg of the start "
+                f"attitude at every sample (band {math.degrees(res.options.attitude_band_rad):g} "
+                f"deg; the path certified within {math.degrees(ap.band.bound_rad):.3g} deg at "
+                f"every point; the free motion turns it {fr['largest_excursion_deg']:.1f} deg)"
+            )
         lines.append(
             f"  path: smooth, {len(ap.path.control_points_rad)} control points, "
             f"{res.trajectory.duration_s:.1f} s (free: {fr['path_joint_motion_deg']:.1f} deg, "
