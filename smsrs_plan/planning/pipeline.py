@@ -29,6 +29,7 @@ a goal that is met and the IK found only a compromise (exit 1).
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from dataclasses import dataclass
@@ -46,12 +47,14 @@ from ..model.result import Result
 from ..progress import progress
 from .attitude.physics import (
     ATTITUDE_TOL_DEG,
+    WheelRows,
     free_floating_report,
     rotation_angle_deg,
     target_attitude,
 )
 from .attitude.hold import hold_attitude_path
 from .attitude.smooth import smooth_attitude_path
+from .attitude.spline import straight_spline
 from .endpoints import Endpoint, Endpoints, resolve_endpoints
 from .motion_check import MotionCheck, check_segment, reported_pairs, sampled_collision
 from .options import DEFAULT_CLEARANCE_MARGIN_M, PlanOptions, plan_options
@@ -323,7 +326,10 @@ def free_floating_motion(
     else:
         R_goal, matches = target_attitude(chain, ends.goal.case, conf.q_goal_rad)
         change = R0.T @ R_goal
-    ap, hint = _attitude_path(chain, conf, path, options, change)
+    if mode == "hold" and chain.attitude_control is not None:
+        ap, hint = _wheel_candidates(chain, conf, path, options)
+    else:
+        ap, hint = _attitude_path(chain, conf, path, options, change)
     waypoints = path.waypoints_rad
     free_ref = {
         "duration_s": float(timed.trajectory.duration_s),
@@ -367,19 +373,69 @@ def _attitude_path(chain: Chain, conf: Configurations, path: MotionPath, options
     return ap, hint
 
 
+WHEEL_BANDS = 2  # hold paths tried with reaction wheels: the band asked, then a fifth of it
+
+
+def _wheel_candidates(chain: Chain, conf: Configurations, path: MotionPath,
+                      options: PlanOptions) -> tuple[Result, str]:  # fmt: skip
+    """hold with reaction wheels: they hold the base exactly, so the path need only be as
+    reactionless as their capacity asks. The candidates, each timed along itself within the
+    wheels' momentum and torque (:class:`~smsrs_plan.planning.attitude.physics.WheelRows`): the
+    straight segment when it is certified, and the paths that hold the band by themselves, and
+    a fifth of it (their residual momentum and its rate are small, the smaller the band); the
+    shortest motion wins. Returns the winner (with its
+    ``trajectory``) and the refusal hint."""
+    hint = "; --base-attitude keep plans without holding the attitude on the way"
+    control, margin = chain.attitude_control, options.clearance_margin_m
+    candidates = []
+    if path.direct:
+        line = straight_spline(conf.q_start_rad, conf.q_goal_rad, 10)
+        candidates.append(Result(
+            success=True, path=line, check=path.check, band=None, attitude_error_deg=0.0,
+            iterations=0, timing_s={"total": 0.0}, kind="straight",
+            message="the straight segment, the wheels holding the base",
+        ))  # fmt: skip
+    band, start = options.attitude_band_rad, None
+    for _ in range(WHEEL_BANDS):  # the band, then a fifth of it: more reactionless, less torque
+        with progress(f"base-attitude path (hold, reactionless within {math.degrees(band):.2g} deg)"):
+            hp = hold_attitude_path(
+                chain, conf.q_start_rad, conf.q_goal_rad, band_rad=band, start=start,
+                waypoints_rad=path.waypoints_rad, clearance_margin_m=margin,
+            )  # fmt: skip
+        if not hp.success:
+            break
+        hp.update(kind="reactionless", band_rad=band)
+        candidates.append(hp)
+        band, start = band / 5, hp.path.control_points_rad
+    if not candidates:
+        raise PlanningError(f"--base-attitude hold: {hp.message}{hint}")
+    with progress("timing within the reaction wheels' capacity"):
+        for c in candidates:
+            c["trajectory"] = plan_along_path(
+                c.path, chain, dt_s=options.dt_s, clearance_margin_m=margin,
+                extra=WheelRows(chain, control, c.path),
+            )  # fmt: skip
+    return min(candidates, key=lambda c: c.trajectory.duration_s), hint
+
+
 def _timed_along(chain: Chain, ap: Result, options: PlanOptions, R0, p0, R_goal, mode: str,
                  hint: str) -> tuple[TrajectoryResult, Result]:  # fmt: skip
     """The smooth path timed along itself (``q(t) = path(s(t))`` exactly, so the attitude is
-    the path's), certified, and the base's motion along it; PlanningError when the timed
-    motion is not certified or ends beyond the tolerance."""
+    the path's; with reaction wheels the candidate's own timing), certified, and the base's
+    motion along it (held by the wheels when the chain has them); PlanningError when the timed
+    motion is not certified, ends beyond the tolerance or asks more than the wheels give."""
     margin = options.clearance_margin_m
-    traj = plan_along_path(ap.path, chain, dt_s=options.dt_s, clearance_margin_m=margin)
+    wheels = mode == "hold" and chain.attitude_control is not None
+    traj = ap.trajectory if wheels else plan_along_path(ap.path, chain, dt_s=options.dt_s,
+                                                        clearance_margin_m=margin)  # fmt: skip
     if not traj.timed_check.success:
         raise PlanningError(
             f"--base-attitude {mode}: the timed motion along the smooth path is not certified "
             f"collision-free ({traj.timed_check.message}){hint}"
         )
-    report = free_floating_report(chain, traj, R0=R0, p0_m=p0)
+    report = free_floating_report(chain, traj, R0=R0, p0_m=p0, held=wheels)
+    if wheels:
+        _within_wheels(chain.attitude_control, report, hint)
     err = rotation_angle_deg(R_goal.T @ report.R_final)
     if err > ATTITUDE_TOL_DEG:
         raise PlanningError(
@@ -388,6 +444,19 @@ def _timed_along(chain: Chain, ap: Result, options: PlanOptions, R0, p0, R_goal,
             f"{ap.attitude_error_deg:.2g} deg from it){hint}"
         )
     return traj, report
+
+
+def _within_wheels(control, report: Result, hint: str) -> None:
+    """The executed samples' wheel momentum and torque against the capacity (the timing keeps
+    it on a fine grid of the path; this checks the samples), with their largest shares."""
+    h_share = float(control.momentum_share(report.wheel_momentum_N_m_s).max())
+    tau_share = float(control.torque_share(report.wheel_torque_N_m).max())
+    report.update(wheel_momentum_share=h_share, wheel_torque_share=tau_share)
+    if max(h_share, tau_share) > 1.0 + 1e-3:
+        raise PlanningError(
+            f"--base-attitude hold: the reaction wheels would need {h_share:.3g} of their "
+            f"momentum and {tau_share:.3g} of their torque at the samples{hint}"
+        )
 
 
 # ---- the plan ---------------------------------------------------------------------------

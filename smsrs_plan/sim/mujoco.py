@@ -82,7 +82,9 @@ class PlanFolder(Result):
 
     ``path``, ``chain``, ``document`` (plan.json), ``dt_s``, ``t_s`` (K,), ``q_rad`` / ``qd_rad_s`` /
     ``qdd_rad_s2`` (K x n), ``q_goal_rad`` (n, plan.json's ``goal.q_deg``),
-    ``base_quaternion_wxyz`` (K x 4, Σ_b → Σ_I, from trajectory.csv), ``R_start`` / ``R_final``
+    ``base_quaternion_wxyz`` (K x 4, Σ_b → Σ_I, from trajectory.csv), ``wheel_momentum_N_m_s`` /
+    ``wheel_torque_N_m`` (K x 3, Σ_b) when reaction wheels hold the base (else None),
+    ``R_start`` / ``R_final``
     (3 x 3) and ``p_start_m`` / ``p_final_m`` (3,): the base's inertial pose at the start and, as
     planned, at the end (plan.json's ``free_floating``)."""
 
@@ -141,16 +143,23 @@ def _same_mass_properties(path: Path, recorded: object, chain: Chain) -> None:
                 )
 
 
-def _csv_header(chain: Chain) -> list[str]:
+WHEEL_COLUMNS = tuple(f"wheel_{q}{a}_{u}" for q, u in (("h", "N_m_s"), ("tau", "N_m"))
+                      for a in "xyz")  # fmt: skip
+
+
+def _csv_header(chain: Chain, wheels: bool = False) -> list[str]:
     cols = ("q_deg", "qd_deg_s", "qdd_deg_s2", "qddd_deg_s3")
     return (
         ["t_s"]
         + [f"{j}_{c}" for j in chain.joint_names for c in cols]
         + ["base_qw", "base_qx", "base_qy", "base_qz"]
+        + (list(WHEEL_COLUMNS) if wheels else [])
     )
 
 
-def _read_trajectory(path: Path, chain: Chain, samples: int, dt_s: float) -> np.ndarray:
+def _read_trajectory(
+    path: Path, chain: Chain, samples: int, dt_s: float, wheels: bool = False
+) -> np.ndarray:
     """trajectory.csv as a (samples x columns) array, every column and value checked."""
     try:
         with open(path, encoding="utf-8") as fh:
@@ -160,7 +169,7 @@ def _read_trajectory(path: Path, chain: Chain, samples: int, dt_s: float) -> np.
         raise InputError(path, None, "no such file: the folder is not a plan folder") from None
     except (OSError, UnicodeDecodeError) as err:
         raise InputError(path, None, f"cannot be read ({getattr(err, 'strerror', err)})") from None
-    want = _csv_header(chain)
+    want = _csv_header(chain, wheels)
     if header != want:
         bad = next((i for i, (a, b) in enumerate(zip(header, want)) if a != b), None)
         if bad is None:
@@ -194,11 +203,25 @@ def _read_trajectory(path: Path, chain: Chain, samples: int, dt_s: float) -> np.
         raise InputError(
             path, f"row {k + 2}, t_s", f"is {t[k]:g}, not k * dt_s = {grid[k]:g} s (dt_s {dt_s:g})"
         )
-    norms = np.linalg.norm(table[:, -4:], axis=1)
+    q_at = slice(1 + 4 * chain.n_joints, 5 + 4 * chain.n_joints)
+    norms = np.linalg.norm(table[:, q_at], axis=1)
     if np.abs(norms - 1).max() > 1e-6:
         k = int(np.argmax(np.abs(norms - 1)))
         raise InputError(path, f"row {k + 2}, base_qw..base_qz", "is not a unit quaternion")
     return table
+
+
+def _held_by_wheels(path: Path, ff_doc: dict, chain: Chain) -> bool:
+    """Whether the plan's base is held by reaction wheels (plan.json's free_floating.hold says
+    so, and trajectory.csv then has their columns); InputError when it says so of a chain
+    without them."""
+    hold = ff_doc.get("hold")
+    if not isinstance(hold, dict) or hold.get("held_by") != "reaction wheels":
+        return False
+    if chain.attitude_control is None:
+        raise InputError(path, "free_floating.hold.held_by", f"chain {chain.name} has no "
+                         "attitude_control (reaction wheels): the chain changed since the plan")  # fmt: skip
+    return True
 
 
 def read_plan_folder(plan_dir: str | os.PathLike) -> PlanFolder:
@@ -241,9 +264,11 @@ def read_plan_folder(plan_dir: str | os.PathLike) -> PlanFolder:
             raise ff.error(f"base_position_{when}_m", f"is more than {bounds.POSITION_MAX_M:g} m")
         poses[when] = (R, p)
     _same_mass_properties(path, ff_doc.get("mass_properties"), chain)
-    table = _read_trajectory(folder / "trajectory.csv", chain, samples, dt_s)
+    wheels = _held_by_wheels(path, ff_doc, chain)
+    table = _read_trajectory(folder / "trajectory.csv", chain, samples, dt_s, wheels)
     n = chain.n_joints
     per_joint = np.radians(table[:, 1 : 1 + 4 * n].reshape(samples, n, 4))
+    quat = table[:, 1 + 4 * n : 5 + 4 * n]
     return PlanFolder(
         path=folder,
         chain=chain,
@@ -253,7 +278,9 @@ def read_plan_folder(plan_dir: str | os.PathLike) -> PlanFolder:
         q_rad=per_joint[:, :, 0],
         qd_rad_s=per_joint[:, :, 1],
         qdd_rad_s2=per_joint[:, :, 2],
-        base_quaternion_wxyz=table[:, -4:] / np.linalg.norm(table[:, -4:], axis=1)[:, None],
+        base_quaternion_wxyz=quat / np.linalg.norm(quat, axis=1)[:, None],
+        wheel_momentum_N_m_s=table[:, 5 + 4 * n : 8 + 4 * n] if wheels else None,
+        wheel_torque_N_m=table[:, 8 + 4 * n :] if wheels else None,
         q_goal_rad=q_goal,
         R_start=poses["start"][0],
         p_start_m=poses["start"][1],
@@ -300,13 +327,42 @@ class QuinticReference:
 # --- the MuJoCo model --------------------------------------------------------------------------
 
 
-def mujoco_model(chain: Chain, *, step_s: float = MAX_STEP_S):
+WHEEL_INERTIA_KG_M2 = 0.01  # each rotor's, about every axis (isotropic: its frame does not matter)
+WHEEL_MASS_KG = 0.1
+
+
+def _add_wheels(mj, spec, chain: Chain) -> None:
+    """Three rotors in the base (hinges about its x, y and z axes through its centre of mass,
+    one motor each); the base link gives them their mass and inertia, so the rigid satellite is
+    the planner's (with the rotors at rest relative to the base)."""
+    base = next(m for m in chain.modules if m.side == "base")
+    body = spec.body(base.name)
+    com = np.asarray(base.com_offset_m, float)
+    for axis, name in enumerate("xyz"):
+        w = body.add_body(name=f"wheel_{name}", pos=com.tolist())
+        w.mass = WHEEL_MASS_KG
+        w.inertia = [WHEEL_INERTIA_KG_M2] * 3
+        w.explicitinertial = True
+        w.add_joint(name=f"wheel_{name}_spin", type=mj.mjtJoint.mjJNT_HINGE,
+                    axis=np.eye(3)[axis].tolist())  # fmt: skip
+        spec.add_actuator(name=f"wheel_{name}_motor", target=f"wheel_{name}_spin",
+                          trntype=mj.mjtTrn.mjTRN_JOINT)  # fmt: skip
+    I = np.asarray(base.inertia_kg_m2, float) - 3 * WHEEL_INERTIA_KG_M2 * np.eye(3)
+    body.mass = float(base.mass_kg) - 3 * WHEEL_MASS_KG
+    body.ipos = com.tolist()
+    body.fullinertia = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
+    body.explicitinertial = True
+
+
+def mujoco_model(chain: Chain, *, step_s: float = MAX_STEP_S, wheels: bool = False):
     """``(model, base_qpos, base_dofs, joint_qpos, joint_dofs)``: the chain's MuJoCo model, built from the
     exported URDF with a free joint on the base, zero gravity, no contacts or constraints, RK4
     with ``step_s``, and one motor per revolute joint (actuator i drives ``chain.joint_names[i]``).
     ``base_qpos``: the free joint's 7 position indices (position, then quaternion w x y z);
     ``base_dofs``: its 6 velocity indices (linear in Σ_I, angular in Σ_b); ``joint_qpos`` /
-    ``joint_dofs``: the joints' position and velocity indices, in joint-vector order."""
+    ``joint_dofs``: the joints' position and velocity indices, in joint-vector order. ``wheels``:
+    with three reaction-wheel rotors in the base (:func:`_add_wheels`; their motors follow the
+    joints' among the actuators, their dofs the joints')."""
     mj = _mujoco()
     spec = mj.MjSpec.from_string(urdf_text(chain))
     base = next(m for m in chain.modules if m.side == "base")
@@ -325,6 +381,8 @@ def mujoco_model(chain: Chain, *, step_s: float = MAX_STEP_S):
     )
     for name in chain.joint_names:
         spec.add_actuator(name=f"{name}_motor", target=name, trntype=mj.mjtTrn.mjTRN_JOINT)
+    if wheels:
+        _add_wheels(mj, spec, chain)
     model = spec.compile()
     for what in ("dof_damping", "dof_armature", "dof_frictionloss", "jnt_stiffness"):
         if np.any(getattr(model, what)):
@@ -337,6 +395,38 @@ def mujoco_model(chain: Chain, *, step_s: float = MAX_STEP_S):
     joint_qpos = np.array([model.joint(j).qposadr[0] for j in chain.joint_names])
     joint_dofs = np.array([model.joint(j).dofadr[0] for j in chain.joint_names])
     return model, base_qpos, base_dofs, joint_qpos, joint_dofs
+
+
+class _HermiteRate:
+    """``τ(t)``: the derivative of the cubic Hermite curve through the samples' values ``h`` and
+    rates ``τ`` (the wheels' momentum and the torque that makes it), so that ∫τ is the
+    momentum planned; clamped outside the samples."""
+
+    def __init__(self, t_s: np.ndarray, h: np.ndarray, tau: np.ndarray):
+        self.t, self.h, self.tau = [float(v) for v in t_s], np.asarray(h), np.asarray(tau)
+
+    def __call__(self, t: float) -> np.ndarray:
+        if len(self.t) < 2:
+            return self.tau[0]
+        k = min(max(bisect.bisect_right(self.t, t) - 1, 0), len(self.t) - 2)
+        dt = self.t[k + 1] - self.t[k]
+        x = min(max((t - self.t[k]) / dt, 0.0), 1.0)
+        d00, d01 = 6 * x * x - 6 * x, 6 * x - 6 * x * x
+        d10, d11 = 3 * x * x - 4 * x + 1, 3 * x * x - 2 * x
+        h, tau = self.h, self.tau
+        return (d00 * h[k] + d01 * h[k + 1]) / dt + d10 * tau[k] + d11 * tau[k + 1]
+
+
+def _wheel_report(chain: Chain, plan: PlanFolder, h_sim: np.ndarray) -> dict:
+    """The rotors' momentum in the replay against the plan's and the wheels' capacity."""
+    ctl = chain.attitude_control
+    return {
+        "momentum_peak_N_m_s": float(np.linalg.norm(h_sim, axis=1).max()),
+        "momentum_share": float(ctl.momentum_share(h_sim).max()),
+        "torque_share": float(ctl.torque_share(plan.wheel_torque_N_m).max()),
+        "momentum_error_max_N_m_s": float(np.abs(h_sim - plan.wheel_momentum_N_m_s).max()),
+        "rotors": f"3 in the base, {WHEEL_INERTIA_KG_M2:g} kg m^2, driven by the planned torques",
+    }
 
 
 def _band_deg(plan: PlanFolder) -> float | None:
@@ -376,8 +466,14 @@ def simulate_plan(
     dt = plan.dt_s
     n_sub = max(1, math.ceil(dt / max_step_s - 1e-9))
     step = dt / n_sub
-    model, bq, b, jq, jv = mujoco_model(chain, step_s=step)
+    wheels = plan.get("wheel_torque_N_m") is not None
+    model, bq, b, jq, jv = mujoco_model(chain, step_s=step, wheels=wheels)
     data = mj.MjData(model)
+    n = chain.n_joints
+    wv = np.arange(6 + n, model.nv)  # the rotors' dofs (none without wheels)
+    if wheels:
+        tau_ref = _HermiteRate(plan.t_s, plan.wheel_momentum_N_m_s, plan.wheel_torque_N_m)
+        free = np.r_[np.arange(6), wv]  # the accelerations forces decide: base and rotors
     if plan.t_s.size > 1:
         ref = QuinticReference(plan.t_s, plan.q_rad, plan.qd_rad_s, plan.qdd_rad_s2)
     else:  # a plan that does not move (start = goal): one sample, at rest
@@ -387,11 +483,11 @@ def simulate_plan(
     M = np.zeros((model.nv, model.nv))
     root = model.body(next(m.name for m in chain.modules if m.side == "base")).id
 
-    if not (np.array_equal(b, np.arange(6)) and np.array_equal(jv, np.arange(6, model.nv))):
+    if not (np.array_equal(b, np.arange(6)) and np.array_equal(jv, np.arange(6, 6 + n))):
         raise RuntimeError(
             "the MuJoCo model's degrees of freedom are not the free joint's, then the joints'"
         )
-    Mbb, Mbj, Mjb, Mjj = M[:6, :6], M[:6, 6:], M[6:, :6], M[6:, 6:]  # views of M
+    Mbb, Mbj, Mjb, Mjj = M[:6, :6], M[:6, 6 : 6 + n], M[6 : 6 + n, :6], M[6 : 6 + n, 6 : 6 + n]
     chol = np.zeros((6, 6))
     a_b = np.zeros(6)
 
@@ -401,9 +497,16 @@ def simulate_plan(
         try:
             # the joints' acceleration asked for, then the base's with zero force on the free joint
             q_ref, v_ref, a_ref = ref(d.time)
-            a = a_ref + kd * (v_ref - d.qvel[6:]) + kp * (q_ref - d.qpos[jq])
+            a = a_ref + kd * (v_ref - d.qvel[jv]) + kp * (q_ref - d.qpos[jq])
             mj.mj_fullM(m, d, M)
             c = d.qfrc_bias
+            if wheels:  # the rotors' motors give the planned torques; base and rotors follow
+                tau_w = tau_ref(d.time)
+                rhs = np.r_[np.zeros(6), tau_w] - c[free] - M[free, 6 : 6 + n] @ a
+                a_f = np.linalg.solve(M[np.ix_(free, free)], rhs)
+                d.ctrl[:n] = M[6 : 6 + n, free] @ a_f + Mjj @ a + c[6 : 6 + n]
+                d.ctrl[n:] = tau_w
+                return
             chol[:] = Mbb
             mj.mju_cholFactor(chol, 0.0)
             mj.mju_cholSolve(a_b, chol, -(c[:6] + Mbj @ a))
@@ -421,7 +524,7 @@ def simulate_plan(
     data.qvel[jv] = plan.qd_rad_s[0]
     mj.mj_forward(model, data)
     mj.mj_fullM(model, data, M)
-    data.qvel[:6] = np.linalg.solve(Mbb, -Mbj @ data.qvel[6:])
+    data.qvel[:6] = np.linalg.solve(Mbb, -Mbj @ data.qvel[jv])
 
     K = plan.t_s.size
     q_sim = np.empty((K, chain.n_joints))
@@ -432,6 +535,7 @@ def simulate_plan(
     com = np.empty((K, 3))
     torque = np.zeros(K)
     base_force = np.zeros(K)
+    h_wheels = np.zeros((K, 3))  # the rotors' momentum about their axes
     excursion = 0.0  # the base's largest angle from its start attitude over every step
     q_start = data.qpos[bq[3:]].copy()
     previous = mj.get_mjcb_control()
@@ -453,7 +557,9 @@ def simulate_plan(
             P[k] = np.linalg.norm(data.subtree_linvel[root]) * model.body_subtreemass[root]
             L[k] = np.linalg.norm(data.subtree_angmom[root])
             com[k] = data.subtree_com[root]
-            torque[k] = np.abs(data.actuator_force).max()
+            torque[k] = np.abs(data.actuator_force[:n]).max()
+            if wheels:
+                h_wheels[k] = WHEEL_INERTIA_KG_M2 * (data.qvel[3:6] + data.qvel[wv])
             base_force[k] = np.abs(data.qfrc_actuator[b]).max() + np.abs(data.qfrc_applied).max()
             base_force[k] += np.abs(data.xfrc_applied).max()
     finally:
@@ -497,6 +603,12 @@ def simulate_plan(
         )
     ff = plan.document["free_floating"]
     band = _band_deg(plan)
+    wheel_report = _wheel_report(chain, plan, h_wheels) if wheels else None
+    if wheel_report is not None and wheel_report["momentum_share"] > 1 + 1e-3:
+        failures.append(
+            f"the reaction wheels carry up to {wheel_report['momentum_share']:.3g} of their "
+            "momentum capacity (the chain file's attitude_control)"
+        )
     if band is not None and not excursion <= band + EXCURSION_TOL_DEG:
         failures.append(
             f"the base turns up to {excursion:.3g} deg from its start attitude, beyond the "
@@ -529,6 +641,7 @@ def simulate_plan(
             "external_force_max": float(base_force.max()),
         },
         peak_joint_torque_N_m=float(torque.max()),
+        wheels=wheel_report,
         tolerances={
             "excursion_beyond_band_deg": EXCURSION_TOL_DEG,
             "attitude_deg": ATTITUDE_TOL_DEG,
@@ -573,6 +686,13 @@ def describe_simulation(rep: SimulationReport) -> str:
         f"{m['angular_max_N_m_s']:.3g} N m s; centre of mass drifts "
         f"{m['com_drift_m'] * 1e3:.3g} mm",
     ]
+    if rep.get("wheels"):
+        w = rep.wheels
+        lines.append(
+            f"  reaction wheels: momentum up to {w['momentum_peak_N_m_s']:.3g} N m s "
+            f"({w['momentum_share']:.0%} of their capacity; the plan's to "
+            f"{w['momentum_error_max_N_m_s']:.2g} N m s), torque {w['torque_share']:.0%} of theirs"
+        )
     tol = rep.tolerances
     if rep.success:
         lines.append(

@@ -166,6 +166,7 @@ def hold_attitude_path(
     n_clear: int = 192,
     time_limit_s: float = 60.0,
     compiled: bool | str = "cached",
+    start: np.ndarray | None = None,
 ) -> HoldPathResult:
     """A smooth joint path from ``q_start_rad`` to ``q_goal_rad`` (rad, both kept) near the free
     path (``waypoints_rad``: the straight segment when None or two rows, else the certified
@@ -174,8 +175,9 @@ def hold_attitude_path(
     with ``clearance_margin_m`` (m) with s as its time, inside the joint limits (module
     docstring). ``n_control`` control points of a straight base path (a detour's fit has
     ``4·segments + 6``), ``n_steps`` Magnus steps, ``n_clear`` clearance samples; ``time_limit_s``
-    bounds the whole; ``compiled`` as :func:`~.smooth.smooth_attitude_path`'s. Returns a
-    :class:`HoldPathResult`."""
+    bounds the whole; ``compiled`` as :func:`~.smooth.smooth_attitude_path`'s; ``start``: the
+    control points (the base spline's count) to start from, e.g. the answer of a wider band.
+    Returns a :class:`HoldPathResult`."""
     t0 = time.perf_counter()
     deadline = t0 + float(time_limit_s)
     q0, q1 = np.asarray(q_start_rad, float), np.asarray(q_goal_rad, float)
@@ -186,7 +188,8 @@ def hold_attitude_path(
             buffer_m=0.002, band_m=0.03, max_rows=300,
         )  # fmt: skip
         qps = QPs()
-        it = reactionless(pb, qps, pb.x_base.copy(), target_rad=band_rad, deadline=deadline)
+        x0 = pb.x_base.copy() if start is None else np.asarray(start, float)[pb.var].ravel()
+        it = reactionless(pb, qps, x0, target_rad=band_rad, deadline=deadline)
         sqp = BandSQP(pb, qps)
         it, status = sqp.run(pb.evaluate(it.x), iterations=60, optimise=25, deadline=deadline)
         result = _finish(pb, sqp, it, status, tol_deg, deadline)

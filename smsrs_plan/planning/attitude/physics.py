@@ -37,12 +37,15 @@ from ...model.rotations import (
     matrix_to_quaternion,
     rotation_angle_deg,  # part of this module's API as well
     rotvec_to_matrix,
+    skew_matrices,
 )
 
 __all__ = [
     "BasePoses",
     "base_poses",
     "free_floating_report",
+    "wheel_momentum",
+    "WheelRows",
     "target_attitude",
     "rotation_angle_deg",
     "quaternions_wxyz",
@@ -77,13 +80,19 @@ class BasePoses(Result):
     """
 
 
-def _step_maps(chain: Chain, Q: np.ndarray):
+def _step_maps(chain: Chain, Q: np.ndarray, held: bool = False):
     """A_ω, A_v at the midpoints of the sample polyline, and ρ_c at the samples: the numeric
     momentum map (:func:`~smsrs_plan.model.dynamics.momentum_maps`, no symbolic build or
-    compiler), one call for both."""
+    compiler), one call for both. ``held``: the base held still in attitude (reaction wheels
+    absorb the momentum): A_ω is zero and the base's origin moves at ``−J_c q̇ = (A_v −
+    [ρ_c]× A_ω) q̇`` (the centre of mass still keeps still)."""
     N = len(Q)
     maps = momentum_maps(chain, np.vstack([(Q[1:] + Q[:-1]) / 2, Q]))
-    return maps.A_omega[: N - 1], maps.A_v[: N - 1], maps.com_m[N - 1 :]
+    Aw, Av = maps.A_omega[: N - 1], maps.A_v[: N - 1]
+    if held:
+        Av = Av - skew_matrices(maps.com_m[: N - 1]) @ Aw
+        Aw = np.zeros_like(Aw)
+    return Aw, Av, maps.com_m[N - 1 :]
 
 
 def _hermite_refine(Q: np.ndarray, V: np.ndarray, t: np.ndarray, m: int) -> np.ndarray:
@@ -96,8 +105,8 @@ def _hermite_refine(Q: np.ndarray, V: np.ndarray, t: np.ndarray, m: int) -> np.n
     return np.vstack([P.reshape(-1, Q.shape[1]), Q[-1:]])
 
 
-def _integrate(chain: Chain, Q: np.ndarray, R: np.ndarray, p: np.ndarray):
-    Aw, Av, com_b = _step_maps(chain, Q)
+def _integrate(chain: Chain, Q: np.ndarray, R: np.ndarray, p: np.ndarray, held: bool = False):
+    Aw, Av, com_b = _step_maps(chain, Q, held)
     dQ = np.diff(Q, axis=0)
     w = np.einsum("kij,kj->ki", Aw, dQ)  # rotation vector of each step (Σ_b)
     dv = np.einsum("kij,kj->ki", Av, dQ)  # displacement of the base origin (Σ_b)
@@ -122,6 +131,7 @@ def base_poses(
     substeps: int = 4,
     R0: np.ndarray | None = None,
     p0_m: np.ndarray | None = None,
+    held: bool = False,
 ) -> BasePoses:
     """Base poses in Σ_I along the joint path through the samples ``Q_rad`` (N, n_joints), rad.
 
@@ -132,6 +142,7 @@ def base_poses(
     third order even where it turns between samples). ``R0`` (3x3, Σ_b → Σ_I) and ``p0_m``
     (3, m): the base pose at the first sample (default the identity, the origin). The satellite
     starts at rest with zero momentum; only the geometric path counts, not the speed along it.
+    ``held``: the base's attitude is held (reaction wheels take the momentum, :func:`_step_maps`).
     Poses are returned at the given samples.
     """
     chain = as_chain(chain)
@@ -146,7 +157,7 @@ def base_poses(
         Qf = _hermite_refine(Q, np.asarray(qd_rad_s, float), np.asarray(t_s, float), m)
     else:
         Qf = Q
-    Rs, ps, com_b = _integrate(chain, Qf, R, p)
+    Rs, ps, com_b = _integrate(chain, Qf, R, p, held)
     Rs, ps, com_b = Rs[::m], ps[::m], com_b[::m]
     com = ps + np.einsum("kij,kj->ki", Rs, com_b)
     change = np.array([rotation_angle_deg(R.T @ Rk) for Rk in Rs])
@@ -167,6 +178,7 @@ def free_floating_report(
     R0: np.ndarray | None = None,
     p0_m: np.ndarray | None = None,
     substeps: int = 4,
+    held: bool = False,
 ) -> Result:
     """The free-floating motion along the samples of ``trajectory`` (a TrajectoryResult).
 
@@ -174,32 +186,89 @@ def free_floating_report(
     ``hold_momentum_N_m_s`` (N,): |H(q) q̇|, the angular momentum the modules would carry with
     the base held still in attitude (what the attitude control would absorb), and
     ``integration_error_deg``: the estimated error of the final attitude (see the module
-    docstring), with ``R_final``, ``p_final_m``.
+    docstring), with ``R_final``, ``p_final_m``. ``held``: the base's attitude is held by its
+    reaction wheels (:func:`base_poses`), and ``wheel_momentum_N_m_s``, ``wheel_torque_N_m``
+    (N, 3, Σ_b) are theirs (:func:`wheel_momentum`).
     """
     Q, V = np.asarray(trajectory.q_rad, float), np.asarray(trajectory.qd_rad_s, float)
     t = np.asarray(trajectory.t_s, float)
-    poses = base_poses(chain, Q, qd_rad_s=V, t_s=t, substeps=substeps, R0=R0, p0_m=p0_m)
+    kw = dict(substeps=substeps, R0=R0, p0_m=p0_m, held=held)
+    poses = base_poses(chain, Q, qd_rad_s=V, t_s=t, **kw)
     N = len(Q)
     maps = momentum_maps(chain, Q)
     Aw, H = maps.A_omega, maps.H
-    rate = np.linalg.norm(np.einsum("kij,kj->ki", Aw, V), axis=1)
+    rate = np.zeros(N) if held else np.linalg.norm(np.einsum("kij,kj->ki", Aw, V), axis=1)
     hold = np.linalg.norm(np.einsum("kij,kj->ki", H, V), axis=1)
-    if N >= 3:  # the same integration on every second sample (ending on the last)
+    if N >= 3 and not held:  # the same integration on every second sample (ending on the last)
         idx = np.r_[np.arange(0, N - 1, 2), N - 1]
-        coarse = base_poses(
-            chain, Q[idx], qd_rad_s=V[idx], t_s=t[idx], substeps=substeps, R0=R0, p0_m=p0_m
-        )
+        coarse = base_poses(chain, Q[idx], qd_rad_s=V[idx], t_s=t[idx], **kw)
         err = rotation_angle_deg(coarse.R[-1].T @ poses.R[-1]) / 3
     else:
         err = 0.0
-    return Result(
+    out = Result(
         poses=poses,
         base_rate_rad_s=rate,
         hold_momentum_N_m_s=hold,
         integration_error_deg=float(err),
         R_final=poses.R[-1],
         p_final_m=poses.p_m[-1],
+        held=held,
     )
+    if held:
+        h, tau = wheel_momentum(chain, Q, V, np.asarray(trajectory.qdd_rad_s2, float))
+        out.update(wheel_momentum_N_m_s=h, wheel_torque_N_m=tau)
+    return out
+
+
+def wheel_momentum(chain: Chain, Q_rad, qd_rad_s, qdd_rad_s2, *, eps_s: float = 1e-6):
+    """The momentum (N m s) and torque (N m) of reaction wheels that hold the base still in
+    attitude while the joints move (N, 3 each, Σ_b): the momentum is zero, so the wheels carry
+    ``h_w = −H(q) q̇`` (relative to the base), and the torque their motors give them is
+    ``τ_w = ḣ_w = −(dH/dt q̇ + H q̈)`` (the base takes −τ_w); dH/dt q̇ by a central difference
+    along q̇ of ``eps_s`` seconds (the map is smooth: the difference's error is ~eps²)."""
+    Q, V, A = (np.asarray(x, float) for x in (Q_rad, qd_rad_s, qdd_rad_s2))
+    N = len(Q)
+    H = momentum_maps(chain, np.vstack([Q, Q + eps_s * V, Q - eps_s * V])).H
+    h = np.einsum("kij,kj->ki", H[:N], V)
+    dH = np.einsum("kij,kj->ki", H[N : 2 * N] - H[2 * N :], V) / (2 * eps_s)
+    return -h, -(dH + np.einsum("kij,kj->ki", H[:N], A))
+
+
+class WheelRows:
+    """The base's reaction wheels (``control``: a chain's
+    :class:`~smsrs_plan.model.chain.AttitudeControl`) as rows of the timing along ``path``
+    (:class:`~smsrs_plan.planning.timing.along_path.SpeedRows`): holding the base, they carry
+    ``h_w = −H(q) q' ṡ``, so ``y(s) = H(q(s)) q'(s)`` moves with the path like a joint rate; a
+    norm bound is one row (``|y|``), per-axis bounds three (``|y_x|``, ``|y_y|``, ``|y_z|``), a
+    bound of the other kind set aside as unlimited there."""
+
+    def __init__(self, chain: Chain, control, path) -> None:
+        self.chain, self.control, self.path = chain, control, path
+        h, tau, hn, tn = (control.momentum_max_N_m_s, control.torque_max_N_m,
+                          control.momentum_norm, control.torque_norm)  # fmt: skip
+        big = 1e30
+        names, vel, acc = [], [], []
+        if hn or tn:
+            names.append("wheels (norm)")
+            vel.append(h[0] if hn else big)
+            acc.append(tau[0] if tn else big)
+        if not (hn and tn):
+            names += ["wheel x", "wheel y", "wheel z"]
+            vel += list(h) if not hn else [big] * 3
+            acc += list(tau) if not tn else [big] * 3
+        self.names = tuple(names)
+        self.velocity, self.acceleration = np.array(vel), np.array(acc)
+
+    def magnitudes(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p = self.path
+        y, yd = wheel_momentum(self.chain, p(s), p(s, 1), p(s, 2))  # s as the time
+        cols = []
+        if len(self.names) != 3:
+            cols.append((np.linalg.norm(y, axis=1, keepdims=True),
+                         np.linalg.norm(yd, axis=1, keepdims=True)))  # fmt: skip
+        if len(self.names) != 1:
+            cols.append((np.abs(y), np.abs(yd)))
+        return np.hstack([c[0] for c in cols]), np.hstack([c[1] for c in cols])
 
 
 def target_attitude(chain: Chain, case, q_goal_rad: np.ndarray) -> tuple[np.ndarray, str]:

@@ -348,6 +348,19 @@ def trajectory_layout() -> Figure:
     return fig
 
 
+def _wheel_panel(ax, tr) -> None:
+    """The reaction wheels' momentum and torque as shares of their capacity (right axis)."""
+    w = ax.twinx()
+    h, tau = tr.wheel_shares
+    w.plot(tr.t_s, 100 * h, color="tab:purple", lw=1.5, label="wheels: momentum")
+    w.plot(tr.t_s, 100 * tau, color="tab:olive", lw=1.5, label="wheels: torque")
+    w.axhline(100.0, color="0.4", ls="--", lw=1, label="their capacity")
+    w.set_ylim(0.0, 110.0)
+    w.set_ylabel("% of capacity", fontsize=9)
+    w.tick_params(labelsize=8)
+    w.legend(loc="upper right", fontsize=8, frameon=True, framealpha=0.85)
+
+
 def trajectory_figure(scene: Result, *, layout: Figure | None = None) -> Figure:
     """Per side (columns a, b): joint angles, velocities and accelerations against time, one
     colour per module the joints lead to and one line style per joint of it; below, the smallest
@@ -454,6 +467,8 @@ def trajectory_figure(scene: Result, *, layout: Figure | None = None) -> Figure:
             label=f"angle to the goal attitude (--base-attitude {tr.base_attitude})",
         )
     ax.legend(loc="upper left", fontsize=8, frameon=True, framealpha=0.85)
+    if tr.get("wheel_shares") is not None:  # reaction wheels hold the base: their load
+        _wheel_panel(ax, tr)
     for a in fig.axes:
         for t in tr.segment_start_s[1:]:
             a.axvline(t, color="0.5", ls=":", lw=1)

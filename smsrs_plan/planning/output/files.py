@@ -55,10 +55,16 @@ CSV_COLUMNS = (
 )
 
 
+# a plan whose reaction wheels hold the base: their momentum and torque, base-frame axes
+WHEEL_COLUMNS = tuple(f"wheel_{q}{a}_{u}" for q, u in (("h", "N_m_s"), ("tau", "N_m"))
+                      for a in "xyz")  # fmt: skip
+
+
 def trajectory_csv(res: PlanResult) -> str:
     """``t_s``, then per joint ``<joint>_q_deg``, ``_qd_deg_s``, ``_qdd_deg_s2``, ``_qddd_deg_s3``,
     then the base attitude in the inertial frame, ``base_qw,base_qx,base_qy,base_qz`` (unit
-    quaternion, Σ_b → Σ_I, free-floating motion).
+    quaternion, Σ_b → Σ_I, free-floating motion); when reaction wheels hold the base, their
+    momentum and torque (:data:`WHEEL_COLUMNS`, N m s and N m, Σ_b).
 
     One row per sample of the regular grid (``t_s = k·dt``; the last row is at rest on the goal,
     up to one period after the motion ends). Numbers are written in Python's shortest form that
@@ -71,7 +77,12 @@ def trajectory_csv(res: PlanResult) -> str:
     stacked = np.stack([np.degrees(tr[attr]) for _, attr in CSV_COLUMNS], axis=2).reshape(
         tr.t_s.size, -1
     )
-    table = np.column_stack([tr.t_s, stacked, res.free_floating.poses.quaternion_wxyz])
+    ff = res.free_floating
+    columns = [tr.t_s, stacked, ff.poses.quaternion_wxyz]
+    if ff.get("held"):  # the reaction wheels that hold the base, per sample, Σ_b
+        header += list(WHEEL_COLUMNS)
+        columns += [ff.wheel_momentum_N_m_s, ff.wheel_torque_N_m]
+    table = np.column_stack(columns)
     out = io.StringIO()
     out.write(",".join(header) + "\n")
     for row in table.tolist():
@@ -244,7 +255,9 @@ def _free_floating(res: PlanResult) -> dict:
             "iterations": ap.iterations,
             "timing_s": ap.timing_s,
         }
-        if res.options.base_attitude == "hold":
+        if res.options.base_attitude == "hold" and ff.held:
+            doc["hold"] = _wheels_document(res)
+        elif res.options.base_attitude == "hold":
             doc["hold"] = {
                 "band_deg": math.degrees(res.options.attitude_band_rad),
                 "largest_excursion_deg": float(ff.poses.attitude_change_deg.max()),
@@ -257,6 +270,27 @@ def _free_floating(res: PlanResult) -> dict:
             }
         doc["free_reference"] = ff.free_reference
     return doc
+
+
+def _wheels_document(res: PlanResult) -> dict:
+    """plan.json's ``free_floating.hold`` of a plan whose base the reaction wheels hold."""
+    ff, ctl = res.free_floating, res.chain.attitude_control
+    return {
+        "band_deg": math.degrees(res.options.attitude_band_rad),
+        "held_by": "reaction wheels",
+        "largest_excursion_deg": float(ff.poses.attitude_change_deg.max()),
+        "path": ff.attitude_path.kind,
+        "wheels": ctl.document(),
+        "momentum_peak_N_m_s": float(np.linalg.norm(ff.wheel_momentum_N_m_s, axis=1).max()),
+        "torque_peak_N_m": float(np.linalg.norm(ff.wheel_torque_N_m, axis=1).max()),
+        "momentum_share": ff.wheel_momentum_share,
+        "torque_share": ff.wheel_torque_share,
+        "wheel_momentum_N_m_s": ff.wheel_momentum_N_m_s.tolist(),
+        "wheel_torque_N_m": ff.wheel_torque_N_m.tolist(),
+        "what": "the wheels' momentum (relative to the base) and the torque their motors give "
+        "them (the base takes its opposite), per sample, in the base frame; the base does not "
+        "turn (they absorb H(q) qd); shares: the largest fraction of a limit at the samples",
+    }
 
 
 def write_plan_files(out_dir: str | os.PathLike, files: dict[str, bytes | str]) -> Path:

@@ -194,10 +194,20 @@ def trajectory_scene(res: PlanResult) -> Result:
         if ff.R_goal is None
         else np.array([rotation_angle_deg(ff.R_goal.T @ R) for R in ff.poses.R]),
         base_attitude=res.options.base_attitude,
+        wheel_shares=_wheel_shares(res),
         segment_start_s=np.asarray(tr.segment_start_s),
         title=f"{res.start.name} -> {res.goal.name}: {tr.duration_s:.2f} s, {segs} segment"
         f"{'s' if segs != 1 else ''}, sampled every {tr.dt_s:g} s",
     )
+
+
+def _wheel_shares(res) -> tuple | None:
+    """Per sample the share of the reaction wheels' momentum and torque capacity a plan whose
+    wheels hold the base uses (None for another plan)."""
+    ff, ctl = res.free_floating, res.chain.attitude_control
+    if not ff.get("held"):
+        return None
+    return (ctl.momentum_share(ff.wheel_momentum_N_m_s), ctl.torque_share(ff.wheel_torque_N_m))
 
 
 def frame_samples(

@@ -93,6 +93,26 @@ def describe_plan(res: PlanResult) -> str:
     return "\n".join(lines)
 
 
+def _describe_wheels(res: PlanResult) -> str:
+    """hold with reaction wheels: what they carry against what they can."""
+    ff, ctl = res.free_floating, res.chain.attitude_control
+    h = np.linalg.norm(ff.wheel_momentum_N_m_s, axis=1).max()
+    tau = np.linalg.norm(ff.wheel_torque_N_m, axis=1).max()
+    ap = ff.attitude_path
+    kind = ("the straight segment" if ap.kind == "straight" else
+            f"a path that holds {math.degrees(ap.band_rad):.2g} deg by itself")  # fmt: skip
+    return (
+        f"  held by the reaction wheels along {kind}: momentum up to {h:.3g} N m s "
+        f"({ff.wheel_momentum_share:.0%} of their {_limit(ctl.momentum_max_N_m_s, ctl.momentum_norm)} "
+        f"N m s), torque up to {tau:.3g} N m ({ff.wheel_torque_share:.0%} of "
+        f"{_limit(ctl.torque_max_N_m, ctl.torque_norm)} N m)"
+    )
+
+
+def _limit(v, norm: bool) -> str:
+    return f"{v[0]:g}" if norm else "[" + ", ".join(f"{x:g}" for x in v) + "] per axis"
+
+
 def _describe_free_floating(res: PlanResult) -> list[str]:
     ff = res.free_floating
     R0, Rf = ff.R_start, ff.R_final
@@ -118,7 +138,9 @@ def _describe_free_floating(res: PlanResult) -> list[str]:
             f"{fr['goal_attitude_error_deg']:.2f} deg from it)"
         )
         ap = ff.attitude_path
-        if res.options.base_attitude == "hold":
+        if res.options.base_attitude == "hold" and ff.held:
+            lines.append(_describe_wheels(res))
+        elif res.options.base_attitude == "hold":
             lines.append(
                 f"  held within {ff.poses.attitude_change_deg.max():.3g} deg of the start "
                 f"attitude at every sample (band {math.degrees(res.options.attitude_band_rad):g} "

@@ -86,6 +86,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 from ruckig import Trajectory
@@ -633,6 +634,7 @@ def plan_along_path(
     levels: tuple[float, ...] = LEVELS,
     check: bool = True,
     max_samples: int = bounds.MAX_SAMPLES,
+    extra: SpeedRows | None = None,
 ) -> TrajectoryResult:
     """Time ``path`` (a :class:`~smsrs_plan.planning.timing.joint_path.JointPath`) along itself, from
     rest at ``path.q_start_rad`` to rest at ``path.q_goal_rad``, within the chain's per-joint
@@ -670,7 +672,9 @@ def plan_along_path(
       the ``timing`` (bounds, profile, samples) and of the ``timed_check``
 
     ``method``, ``pieces``, ``horizon``, ``levels``: how the profile is made (module docstring;
-    more pieces and levels give a few percent shorter motions for a few times the cost). The result
+    more pieces and levels give a few percent shorter motions for a few times the cost).
+    ``extra``: limits of other quantities that move with the path (:class:`SpeedRows`, e.g. the
+    momentum and torque of reaction wheels that hold the base), kept as the joints' are. The result
     depends on its arguments only (no random choice). A trajectory that would need more than
     ``max_samples`` samples raises InputError (source ``--dt``).
     """
@@ -698,9 +702,12 @@ def plan_along_path(
     else:
         used = method
         sampled = _Sampled(path, np.linspace(0.0, 1.0, _GRID + 1))
+        grid_rows = None if extra is None else extra.magnitudes(sampled.s)
+        if extra is not None:
+            lim = _with_extra_limits(lim, extra)
         if method == "pieces":
             edges = sampled.edges_for(chain, int(pieces))
-            b = sampled.bounds(edges)
+            b = _with_extra_bounds(sampled.bounds(edges), sampled.s, grid_rows)
             try:
                 win = _Windows(b, lim, tuple(float(mu) for mu in levels), NU)
                 cuts, boxes = _pieces_profile(edges, win, horizon=int(horizon))
@@ -708,7 +715,7 @@ def plan_along_path(
                 interrupts.check()  # an interrupt is not a reason to fall back
                 used, note = "global", f"pieces: {err}"
         if used == "global":
-            b = sampled.bounds(np.array([0.0, 1.0]))
+            b = _with_extra_bounds(sampled.bounds(np.array([0.0, 1.0])), sampled.s, grid_rows)
             cuts, boxes = _global_profile(b, lim)
     prof = SProfile(cuts)
     T = prof.duration_s
@@ -754,7 +761,9 @@ def plan_along_path(
         sdd_1_s2=sdd,
         sddd_1_s3=sddd,
         s_profile=prof,
-        pieces=_binding(b, lim, prof, boxes, chain.joint_names) if cuts else [],
+        pieces=_binding(b, lim, prof, boxes, chain.joint_names + (extra.names if extra else ()))
+        if cuts
+        else [],
         path_bounds=b,
         within_joint_limits=bool(
             np.all(b.q_min_rad >= chain.q_min_rad) and np.all(b.q_max_rad <= chain.q_max_rad)
@@ -772,6 +781,52 @@ def plan_along_path(
         message=f"{T:.2f} s along the path, {len(cuts)} piece(s) of s ({used})"
         + (f"; {note}" if note else ""),
     )
+
+
+class SpeedRows(Protocol):
+    """Quantities beyond the joints that move with the path: a value ``y(s)·ṡ`` (like a joint's
+    rate) bounded by ``velocity``, and its rate ``y'(s)·ṡ² + y(s)·s̈`` (like an acceleration) by
+    ``acceleration`` (each (k,), positive): the momentum and torque of reaction wheels that hold
+    the base (``y = −H(q) q'``). ``magnitudes(s)`` gives ``|y|`` and ``|y'|`` (each
+    (len(s), k)) at an array of s; ``names`` (k,) name the rows (in ``pieces[].binding_joint``)."""
+
+    names: tuple[str, ...]
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+    def magnitudes(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+EXTRA_MARGIN = 1.02  # extra rows are bounded by their largest value on the fine grid, times this
+
+
+def _with_extra_limits(lim, extra: SpeedRows):
+    v, a, j = lim
+    k = len(extra.names)
+    return (
+        np.r_[v, np.asarray(extra.velocity, float) * LIMIT_FRACTION],
+        np.r_[a, np.asarray(extra.acceleration, float) * LIMIT_FRACTION],
+        np.r_[j, np.full(k, _HUGE)],  # no jerk limit
+    )
+
+
+def _with_extra_bounds(b: PathBounds, s: np.ndarray, rows) -> PathBounds:
+    """``b`` with the extra rows' bounds appended as joints: per piece the largest of their
+    magnitudes at the grid points it holds, times :data:`EXTRA_MARGIN` (sampled on the fine
+    grid, not certified as the joints' are), and no third derivative."""
+    if rows is None:
+        return b
+    Y, Yd = rows
+    start = np.searchsorted(s, b.edges_s[:-1])
+    per = [np.maximum.reduceat(np.maximum(X[:-1], X[1:]), start, axis=0) * EXTRA_MARGIN
+           for X in (Y, Yd)]  # fmt: skip
+    out = PathBounds(**b)
+    out.update(
+        d1_rad=np.hstack([b.d1_rad, per[0]]),
+        d2_rad=np.hstack([b.d2_rad, per[1]]),
+        d3_rad=np.hstack([b.d3_rad, np.zeros_like(per[0])]),
+    )
+    return out
 
 
 def joint_state(path: JointPath, s, sd, sdd, sddd):
