@@ -5,6 +5,7 @@ path, timed rest to rest), on the same pairs in one run.
 
     .venv/bin/python benchmarks/free_floating.py [--pairs 40] [--seed 0] [--old-pairs 0]
         [--large 6] [--detours 4] [--target] [--chain FILE] [--json out.json]
+        [--bands 1,0.2] [--wheels 2:0.2,10:0.5] [--no-keep]
 
 Pairs: current -> case1/case2/case3 (smsrs9 only; --cases), --pairs random pairs of collision-free
 states (drawn from --seed, each state uniform within +-60 deg per joint, rejected until every pair
@@ -23,6 +24,14 @@ non-stop (the path parameter's speed stays above zero between the ends); and suc
 <= 0.01 deg, the executed motion certified collision-free by its timed check with the plan's
 margin, the smooth path certified again here (check_timed with s as its time) and inside the
 joint limits at every s (its control points are), and every sample inside the limits.
+
+With --bands (default 1: degrees), every keep row is planned with --base-attitude hold at each
+band too: the largest excursion of the base from its start attitude, certified over the path
+(hold's own certify_band) and re-integrated here along the executed samples (base_poses, 8
+substeps), the end error, the planning time of the attitude stage (wall and processor time:
+the machine may be loaded) and hold/free duration; keep's largest excursion is put beside. With
+--wheels (e.g. 2:0.2,10:0.5: momentum N m s : torque N m), the same pair on the chain with those
+reaction wheels (attitude_control), hold: their peak momentum and torque and the duration.
 
 The first plan of a new chain compiles the attitude model to C (minutes, once per machine: the
 cache of model/compiled.py) when --compile is given; without it the CasADi VM runs until the
@@ -60,6 +69,7 @@ from smsrs_plan.planning.pipeline import PlanningError, plan  # noqa: E402
 from smsrs_plan.planning.timing.trajectory import plan_trajectory  # noqa: E402
 
 TOL_DEG = 0.01
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def random_states(chain, count: int, seed: int, amplitude_deg: float = 60.0) -> list[np.ndarray]:
@@ -157,9 +167,86 @@ def check_new(chain, res, R_goal) -> dict:
         "non_stop": non_stop(tr),
         "duration_s": float(tr.duration_s),
         "planning_s": float(res.timing_s["attitude"]),
+        "planning_cpu_s": float(res.timing_s["attitude_cpu"]),
         "iterations": int(ap.iterations),
         "success": bool(err <= TOL_DEG and res.check.success and path_check.success and inside),
     }
+
+
+def check_hold(chain, res) -> dict:
+    """A hold PlanResult re-checked here: the largest excursion re-integrated along the executed
+    samples, the end error, certification, limits; its attitude stage's wall and CPU time."""
+    tr, ff = res.trajectory, res.free_floating
+    again = base_poses(chain, tr.q_rad, qd_rad_s=tr.qd_rad_s, t_s=tr.t_s, substeps=8,
+                       held=bool(ff.get("held")))  # fmt: skip
+    ap = ff.attitude_path
+    band = ap.get("band")
+    out = {
+        "excursion_deg": float(again.attitude_change_deg.max()),
+        "certified_deg": math.degrees(band.bound_rad) if band is not None else math.nan,
+        "error_deg": float(again.attitude_change_deg[-1]),
+        "certified": bool(res.check.success),
+        "duration_s": float(tr.duration_s),
+        "planning_s": float(res.timing_s["attitude"]),
+        "planning_cpu_s": float(res.timing_s["attitude_cpu"]),
+    }
+    if ff.get("held"):
+        out.update(
+            momentum_peak_N_m_s=float(np.linalg.norm(ff.wheel_momentum_N_m_s, axis=1).max()),
+            torque_peak_N_m=float(np.linalg.norm(ff.wheel_torque_N_m, axis=1).max()),
+            path=ap.kind,
+        )
+    out["success"] = bool(out["certified"] and out["error_deg"] <= TOL_DEG)
+    return out
+
+
+def hold_rows(row, start, goal, chain, *, bands, wheel_jobs) -> None:
+    """row["hold"][band] and row["wheels"][label]: hold at each band, and on each wheel chain."""
+    row["hold"], row["wheels"] = {}, {}
+    for band in bands:
+        try:
+            res = plan(start, goal, chain=chain, base_attitude="hold",
+                       attitude_band_rad=math.radians(band))  # fmt: skip
+            row["hold"][band] = check_hold(chain, res)
+        except PlanningError as err:
+            row["hold"][band] = {"success": False, "message": str(err)}
+    for label, (w_chain, w_start, w_goal) in wheel_jobs.items():
+        try:
+            res = plan(w_start, w_goal, chain=w_chain, base_attitude="hold")
+            row["wheels"][label] = check_hold(w_chain, res)
+        except PlanningError as err:
+            row["wheels"][label] = {"success": False, "message": str(err)}
+
+
+def with_wheels(folder: Path, chain, momentum: float, torque: float) -> Path:
+    """A copy of the chain file with reaction wheels (attitude_control) in ``folder``."""
+    src = Path(chain.source)
+    doc = {"json": None}
+    if src.suffix == ".json":
+        doc = json.loads(src.read_text())
+        doc["attitude_control"] = {"momentum_max_N_m_s": momentum, "torque_max_N_m": torque}
+        out = folder / f"{chain.name}_w{momentum:g}.json"
+        out.write_text(json.dumps(doc))
+        return out
+    text = src.read_text().replace(
+        "[[modules]]",
+        f"[attitude_control]\nmomentum_max_N_m_s = {momentum!r}\ntorque_max_N_m = {torque!r}\n\n"
+        "[[modules]]",
+        1,
+    )
+    out = folder / f"{chain.name}_w{momentum:g}.toml"
+    out.write_text(text)
+    return out
+
+
+def retarget(doc, chain_path: Path, folder: Path, tag: str) -> Path:
+    """A copy of a state or case file (a bundled name or a path) naming ``chain_path``."""
+    src = Path(doc) if not isinstance(doc, str) or "/" in doc else ROOT / "cases" / f"{doc}.toml"
+    lines = [f'chain = "{chain_path}"' if line.startswith("chain =") else line
+             for line in src.read_text().splitlines()]  # fmt: skip
+    out = folder / f"{src.stem}_{tag}.toml"
+    out.write_text("\n".join(lines) + "\n")
+    return out
 
 
 def old_route(chain, free, R_goal, margin: float) -> dict:
@@ -187,7 +274,8 @@ def old_route(chain, free, R_goal, margin: float) -> dict:
     }
 
 
-def run_row(label, start, goal, chain, *, mode: str, old: bool, turns=(10.0,)) -> dict:
+def run_row(label, start, goal, chain, *, mode: str, old: bool, turns=(10.0,), bands=(),
+            wheel_jobs=None, keep=True) -> dict:  # fmt: skip
     row = {"pair": label, "mode": mode}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -203,12 +291,18 @@ def run_row(label, start, goal, chain, *, mode: str, old: bool, turns=(10.0,)) -
         else:
             R_goal, _ = target_attitude(chain, free.goal.case, free.q_goal_rad)
         row["goal_turn_deg"] = rotation_angle_deg(R_goal.T @ ff.R_final)
+        row["free_excursion_deg"] = float(ff.poses.attitude_change_deg.max())
         try:
+            if not keep:
+                raise PlanningError("keep not run (--no-keep)")
             with attitude_turns(turns):
                 res = plan(start, goal, chain=chain, base_attitude=mode)
             row["new"] = check_new(chain, res, R_goal)
+            row["new"]["excursion_deg"] = float(res.free_floating.poses.attitude_change_deg.max())
         except PlanningError as err:
             row["new"] = {"success": False, "message": str(err)}
+        if mode == "keep" and (bands or wheel_jobs):
+            hold_rows(row, start, goal, chain, bands=bands, wheel_jobs=wheel_jobs or {})
         if old:
             row["old"] = old_route(chain, free, R_goal, free.options.clearance_margin_m)
     return row
@@ -259,6 +353,79 @@ def fmt_row(r: dict) -> str:
     else:
         old = f"   | {o['planning_s']:>8.1f}  failed: {o['message'][:80]}"
     return head + new + old
+
+
+def fmt_hold(r: dict) -> str:
+    """The hold and wheel columns of a row (second line)."""
+    parts = []
+    keep = r["new"].get("excursion_deg")
+    parts.append(f"keep excursion {keep:.1f}" if keep is not None else "keep -")
+    for band, h in r.get("hold", {}).items():
+        if "excursion_deg" in h:
+            parts.append(
+                f"hold {band:g}: {h['certified_deg']:.3f}/{h['excursion_deg']:.3f} deg, end "
+                f"{h['error_deg']:.1e}, {h['planning_s']:.2f} s ({h['planning_cpu_s']:.2f} cpu), "
+                f"x{h['duration_s'] / r['free_duration_s']:.2f}{'' if h['success'] else ' NO'}"
+            )
+        else:
+            parts.append(f"hold {band:g}: FAILED {h['message'][:90]}")
+    for label, w in r.get("wheels", {}).items():
+        if "momentum_peak_N_m_s" in w:
+            parts.append(
+                f"wheels {label}: h {w['momentum_peak_N_m_s']:.2f} N m s, tau "
+                f"{w['torque_peak_N_m']:.3f} N m, {w['duration_s']:.1f} s "
+                f"(x{w['duration_s'] / r['free_duration_s']:.2f}, {w['path']})"
+            )
+        else:
+            parts.append(f"wheels {label}: FAILED {w.get('message', '')[:90]}")
+    return "    " + "; ".join(parts)
+
+
+def hold_summary(rows: list[dict]) -> list[str]:
+    """Summary lines of the hold and wheel columns."""
+    rs = [r for r in rows if r.get("hold") or r.get("wheels")]
+    if not rs:
+        return []
+    lines = []
+    keep = [r["new"]["excursion_deg"] for r in rs if "excursion_deg" in r["new"]]
+    if keep:
+        cpu = [r["new"]["planning_cpu_s"] for r in rs if "planning_cpu_s" in r["new"]]
+        lines.append(
+            f"keep: largest excursion median {np.median(keep):.1f} deg, max {max(keep):.1f} deg; "
+            f"planning cpu median {np.median(cpu):.2f} s, max {max(cpu):.2f} s"
+        )
+    for band in rs[0].get("hold", {}):
+        hs = [r["hold"][band] for r in rs]
+        ok = [h for h in hs if h["success"] and h["excursion_deg"] <= band]
+        done = [(r, r["hold"][band]) for r in rs if "excursion_deg" in r["hold"][band]]
+        if not done:
+            lines.append(f"hold {band:g} deg: 0/{len(hs)} held")
+            continue
+        t = [h["planning_s"] for _, h in done]
+        cpu = [h["planning_cpu_s"] for _, h in done]
+        ratio = [h["duration_s"] / r["free_duration_s"] for r, h in done]
+        lines.append(
+            f"hold {band:g} deg: {len(ok)}/{len(hs)} held (certified and re-integrated within the "
+            f"band, end <= {TOL_DEG:g} deg); largest excursion certified "
+            f"{max(h['certified_deg'] for _, h in done):.3f} deg, re-integrated "
+            f"{max(h['excursion_deg'] for _, h in done):.3f} deg; largest end error "
+            f"{max(h['error_deg'] for _, h in done):.1e} deg; planning median {np.median(t):.2f} s "
+            f"(cpu {np.median(cpu):.2f} s), max {max(t):.2f} s (cpu {max(cpu):.2f} s); hold/free "
+            f"duration median {np.median(ratio):.2f}, max {max(ratio):.2f}"
+        )
+    for label in rs[0].get("wheels", {}):
+        ws = [(r, r["wheels"][label]) for r in rs if "momentum_peak_N_m_s" in r["wheels"][label]]
+        if not ws:
+            continue
+        ratio = [w["duration_s"] / r["free_duration_s"] for r, w in ws]
+        lines.append(
+            f"wheels {label}: {len(ws)}/{len(rs)} planned; peak momentum max "
+            f"{max(w['momentum_peak_N_m_s'] for _, w in ws):.2f} N m s, torque max "
+            f"{max(w['torque_peak_N_m'] for _, w in ws):.3f} N m; duration x free median "
+            f"{np.median(ratio):.2f}, max {max(ratio):.2f}; straight chosen on "
+            f"{sum(w['path'] == 'straight' for _, w in ws)}"
+        )
+    return lines
 
 
 def summary(rows: list[dict]) -> list[str]:
@@ -326,8 +493,13 @@ def main() -> None:
     parser.add_argument(
         "--turns", default="10", help="first turns (deg) of the homotopies tried, e.g. 10,20"
     )
+    parser.add_argument("--bands", default="1", help="hold bands (deg), e.g. 1,0.2; '' for none")
+    parser.add_argument("--wheels", default="", help="wheels momentum:torque, e.g. 2:0.2,10:0.5")
+    parser.add_argument("--no-keep", action="store_true", help="hold (and free) only")
     parser.add_argument("--json")
     args = parser.parse_args()
+    bands = tuple(float(b) for b in args.bands.split(",") if b)
+    wheels = [tuple(float(x) for x in w.split(":")) for w in args.wheels.split(",") if w]
     turns = tuple(float(t) for t in args.turns.split(","))
     keep_dir = tempfile.TemporaryDirectory()  # the chain file of --modules lives here
     if args.modules is not None:
@@ -351,6 +523,7 @@ def main() -> None:
     rows = []
     chain_ref = str(Path(chain.source).resolve()) if chain.name != "smsrs9" else "smsrs9"
     with tempfile.TemporaryDirectory() as tmp:
+        wheel_chains = {f"{h:g}/{tau:g}": with_wheels(Path(tmp), chain, h, tau) for h, tau in wheels}
         jobs = []
         if chain.name == "smsrs9":
             for c in filter(None, args.cases.split(",")):
@@ -370,12 +543,20 @@ def main() -> None:
             s = write_state(Path(tmp), f"ds{k}", q0, chain_ref)
             g = write_state(Path(tmp), f"dg{k}", q1, chain_ref)
             jobs.append((f"detour {k + 1}", s, g, "keep"))
-        for label, start, goal, mode in jobs:
+        for k, (label, start, goal, mode) in enumerate(jobs):
             old = mode == "keep" and sum("old" in r for r in rows) < args.old_pairs
-            r = run_row(label, start, goal, chain, mode=mode, old=old, turns=turns)
+            wheel_jobs = {
+                name: (load_chain(path), retarget(start, path, Path(tmp), f"w{k}{i}s"),
+                       retarget(goal, path, Path(tmp), f"w{k}{i}g"))
+                for i, (name, path) in enumerate(wheel_chains.items())
+            }  # fmt: skip
+            r = run_row(label, start, goal, chain, mode=mode, old=old, turns=turns, bands=bands,
+                        wheel_jobs=wheel_jobs, keep=not args.no_keep)  # fmt: skip
             rows.append(r)
             print(fmt_row(r), flush=True)
-    for line in summary(rows):
+            if r.get("hold") or r.get("wheels"):
+                print(fmt_hold(r), flush=True)
+    for line in summary(rows) + hold_summary(rows):
         print(line, flush=True)
     print(describe_machine(), flush=True)
     if args.json:

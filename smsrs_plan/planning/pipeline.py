@@ -278,7 +278,8 @@ def time_motion(chain: Chain, path: MotionPath, options: PlanOptions) -> TimedMo
 class FreeFloatingMotion:
     """The motion as executed with the base's: ``waypoints_rad``, ``trajectory``, ``check``,
     ``path_check`` (the free path's, or the base-attitude path's), ``report`` (the base's motion
-    in Σ_I), ``seconds`` (of the report) and ``attitude_seconds`` (of keep/target)."""
+    in Σ_I), ``seconds`` (of the report), ``attitude_seconds`` (of keep/target/hold) and
+    ``attitude_cpu_seconds`` (its processor time: what a loaded machine does not stretch)."""
 
     waypoints_rad: np.ndarray
     trajectory: TrajectoryResult
@@ -287,6 +288,7 @@ class FreeFloatingMotion:
     report: Result
     seconds: float
     attitude_seconds: float
+    attitude_cpu_seconds: float = 0.0
 
 
 def _start_pose(start: Endpoint) -> np.ndarray:
@@ -319,7 +321,7 @@ def free_floating_motion(
                               report, time.perf_counter() - t0, 0.0)  # fmt: skip
     if mode == "free":
         return free
-    t_a = time.perf_counter()
+    t_a, cpu_a = time.perf_counter(), time.process_time()
     if mode in ("keep", "hold"):
         R_goal, matches = R0, "the base's attitude at the start"
         change = np.eye(3)  # keeping an attitude does not depend on where the base starts
@@ -343,7 +345,7 @@ def free_floating_motion(
                   attitude_path=ap, free_reference=free_ref)  # fmt: skip
     ends_only = np.vstack([conf.q_start_rad, conf.q_goal_rad])  # a smooth path has no corners
     return FreeFloatingMotion(ends_only, traj, traj.timed_check, ap.check, report, free.seconds,
-                              time.perf_counter() - t_a)  # fmt: skip
+                              time.perf_counter() - t_a, time.process_time() - cpu_a)  # fmt: skip
 
 
 def _attitude_path(chain: Chain, conf: Configurations, path: MotionPath, options: PlanOptions,
@@ -540,6 +542,7 @@ def _plan_result(
             "path": path.seconds,
             "trajectory": timed.seconds + motion.seconds,
             "attitude": motion.attitude_seconds,
+            "attitude_cpu": motion.attitude_cpu_seconds,
             "total": total_s,
         },
     )
