@@ -176,3 +176,55 @@ def test_a_plan_that_does_not_move_agrees(tmp_path, capsys):
     assert json.loads((folder / "plan.json").read_text())["samples"] == 1
     assert cli.main(["simulate", str(folder)]) == 0
     assert "agrees with the plan" in capsys.readouterr().out
+
+
+WHEELS = "[attitude_control]\nmomentum_max_N_m_s = 0.5\ntorque_max_N_m = [0.05, 0.05, 0.05]\n\n"
+
+
+@pytest.fixture(scope="module")
+def hold_plans(tmp_path_factory):
+    """The small uneven chain, --base-attitude hold (band 1 deg), without and with reaction
+    wheels (0.5 N m s, 0.05 N m per axis): the free motion would turn the base 6 deg."""
+    folder = tmp_path_factory.mktemp("hold")
+    _small_chain(folder)
+    text = (folder / "small.toml").read_text()
+    (folder / "wheels.toml").write_text(text.replace("[[modules]]", WHEELS + "[[modules]]", 1))
+    out = {}
+    for name in ("small", "wheels"):
+        start = _state(folder / f"{name}_start.toml", f"{name}.toml", [0] * 6)
+        goal = _state(folder / f"{name}_goal.toml", f"{name}.toml", [15, -10, 5, 5, 10, 0])
+        out[name] = _write_plan_folder(plan(start, goal, base_attitude="hold"), folder / name)
+    return out
+
+
+def test_a_hold_plan_stays_within_its_band_in_mujoco(hold_plans, tmp_path, capsys):
+    folder = hold_plans["small"]
+    doc = json.loads((folder / "plan.json").read_text())
+    rep = simulate_plan(folder)
+    _check_agreement(rep, doc)
+    assert rep.band_deg == pytest.approx(1.0)
+    planned = doc["free_floating"]["hold"]["largest_excursion_deg"]
+    assert 0.5 < rep.base_largest_excursion_deg < 1.0  # the base does turn, within the band
+    assert rep.base_largest_excursion_deg == pytest.approx(planned, abs=1e-3)
+    tampered = shutil.copytree(folder, tmp_path / "narrow")
+    doc["free_floating"]["hold"]["band_deg"] = 0.5
+    (tampered / "plan.json").write_text(json.dumps(doc))
+    assert cli.main(["simulate", str(tampered)]) == 1
+    out = capsys.readouterr().out
+    assert "beyond the 0.5 deg band" in out and "free_floating.hold.band_deg" in out
+
+
+def test_reaction_wheels_hold_the_base_in_mujoco(hold_plans, capsys):
+    folder = hold_plans["wheels"]
+    doc = json.loads((folder / "plan.json").read_text())
+    assert doc["free_floating"]["hold"]["held_by"] == "reaction wheels"
+    assert cli.main(["simulate", str(folder)]) == 0
+    assert "reaction wheels: momentum up to" in capsys.readouterr().out
+    rep = simulate_plan(folder)
+    _check_agreement(rep, doc)
+    assert rep.base_largest_excursion_deg < 1e-3  # the rotors hold it: no band needed
+    w = rep.wheels
+    planned = doc["free_floating"]["hold"]["momentum_peak_N_m_s"]
+    assert w["momentum_peak_N_m_s"] == pytest.approx(planned, rel=1e-6)
+    assert w["momentum_error_max_N_m_s"] < 1e-6 * planned
+    assert w["momentum_share"] <= 1.0 and w["torque_share"] <= 1.0
