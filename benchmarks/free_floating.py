@@ -523,7 +523,9 @@ def main() -> None:
     rows = []
     chain_ref = str(Path(chain.source).resolve()) if chain.name != "smsrs9" else "smsrs9"
     with tempfile.TemporaryDirectory() as tmp:
-        wheel_chains = {f"{h:g}/{tau:g}": with_wheels(Path(tmp), chain, h, tau) for h, tau in wheels}
+        wheel_chains = {
+            f"{h:g}/{tau:g}": with_wheels(Path(tmp), chain, h, tau) for h, tau in wheels
+        }
         jobs = []
         if chain.name == "smsrs9":
             for c in filter(None, args.cases.split(",")):

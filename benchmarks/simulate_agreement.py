@@ -1,6 +1,7 @@
 """MuJoCo against the planner: how closely `smsrs-plan simulate` finds the plans' base motion.
 
-    .venv/bin/python benchmarks/simulate_agreement.py [--no-keep] [--no-bounds] [--json out.json]
+    .venv/bin/python benchmarks/simulate_agreement.py [--no-keep] [--no-hold] [--no-bounds]
+        [--json out.json]
 
 Plans with the command line (`smsrs-plan plan ... --no-animation`, each into a fresh folder) and
 replays each plan folder with `simulate_plan` (the code of `smsrs-plan simulate`): current ->
@@ -10,6 +11,11 @@ inertias and centre-of-mass offsets up to 5 cm. Per row: the base's turn in MuJo
 the final attitude and position differences, the largest attitude difference over the samples,
 the planner's own integration estimate (plan.json's final_attitude_error_estimate_deg), the joint
 tracking error, the momentum left (MuJoCo's, N m s), the peak joint torque and the replay's time.
+With hold (unless --no-hold): current -> case1..3 on smsrs9 and current -> case1 on uneven9 with
+--base-attitude hold (band 1 deg), and current -> case1 on "wheels9" (smsrs9 with reaction wheels
+of 10 N m s and 0.5 N m, the three rotors in MuJoCo's base driven by the planned torques): the
+base's largest angle from its start over every step of the replay beside the plan's (at its
+samples), and for wheels9 the rotors' momentum against the plan's.
 Then current -> case1 again with a 2.5 ms RK4 step (the step's effect) and, unless --no-bounds,
 with MuJoCo's compiler bounds on the frame links' mass and inertia x1e3, x1e4, x1e5 (what the
 URDF's boundmass changes, extrapolated linearly to the shipped x1).
@@ -57,10 +63,25 @@ def uneven_chain(folder: Path) -> Path:
         )
     path = folder / "uneven9.toml"
     path.write_text('name = "uneven9"\n\n' + modules + rows)
+    _cases_on(folder, "uneven9.toml", "uneven")
+    return path
+
+
+def _cases_on(folder: Path, chain_file: str, tag: str) -> None:
     for name in ("current", "case1", "case2", "case3"):
         lines = (ROOT / "cases" / f"{name}.toml").read_text().splitlines()
-        lines = ['chain = "uneven9.toml"' if ln.startswith("chain =") else ln for ln in lines]
-        (folder / f"{name}_uneven.toml").write_text("\n".join(lines) + "\n")
+        lines = [f'chain = "{chain_file}"' if ln.startswith("chain =") else ln for ln in lines]
+        (folder / f"{name}_{tag}.toml").write_text("\n".join(lines) + "\n")
+
+
+def wheels_chain(folder: Path) -> Path:
+    """smsrs9 with reaction wheels (10 N m s, 0.5 N m) in ``folder``, and current/case1..3 on it."""
+    text = Path(load_chain("smsrs9").source).read_text().replace(
+        "[[modules]]", "[attitude_control]\nmomentum_max_N_m_s = 10.0\ntorque_max_N_m = 0.5\n\n"
+        "[[modules]]", 1)  # fmt: skip
+    path = folder / "wheels9.toml"
+    path.write_text(text.replace('name = "smsrs9"', 'name = "wheels9"'))
+    _cases_on(folder, "wheels9.toml", "wheels")
     return path
 
 
@@ -99,6 +120,9 @@ def row(label: str, folder: Path, **kw) -> dict:
         "duration_s": rep.replay["duration_s"],
         "sim_time_s": rep.time_s,
         "agrees": rep.success,
+        "excursion_mujoco_deg": rep.base_largest_excursion_deg,
+        "excursion_plan_deg": doc["free_floating"].get("hold", {}).get("largest_excursion_deg"),
+        "wheels": rep.get("wheels"),
     }
     print(
         f"{label:<34} {out['turn_mujoco_deg']:9.4f} {out['turn_plan_deg']:9.4f} "
@@ -108,12 +132,22 @@ def row(label: str, folder: Path, **kw) -> dict:
         f"{out['torque_N_m']:7.2f} {out['duration_s']:6.1f} {out['sim_time_s']:6.2f}",
         flush=True,
     )
+    if out["excursion_plan_deg"] is not None:
+        w = out["wheels"]
+        print(
+            f"{'':<34} largest excursion MuJoCo {out['excursion_mujoco_deg']:.4f} deg, plan "
+            f"{out['excursion_plan_deg']:.4f} deg"
+            + (f"; rotors' momentum up to {w['momentum_peak_N_m_s']:.3f} N m s, the plan's to "
+               f"{w['momentum_error_max_N_m_s']:.1e}" if w else ""),
+            flush=True,
+        )  # fmt: skip
     return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--no-keep", dest="keep", action="store_false", help="skip the keep plans")
+    ap.add_argument("--no-hold", dest="hold", action="store_false", help="skip the hold plans")
     ap.add_argument(
         "--no-bounds", dest="bounds", action="store_false", help="skip the boundmass rows"
     )
@@ -127,21 +161,27 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         uneven_chain(tmp)
+        wheels_chain(tmp)
         pairs = [("case1", "free"), ("case2", "free"), ("case3", "free")]
         if args.keep:
             pairs.append(("case3", "keep"))
+        jobs = [(chain, goal, mode) for chain in ("smsrs9", "uneven9") for goal, mode in pairs]
+        if args.hold:
+            jobs += [("smsrs9", g, "hold") for g in ("case1", "case2", "case3")]
+            jobs += [("uneven9", "case1", "hold"), ("wheels9", "case1", "hold")]
         folders = {}
-        for chain in ("smsrs9", "uneven9"):
-            for goal, mode in pairs:
-                start, to = (
-                    ("current", goal)
-                    if chain == "smsrs9"
-                    else (str(tmp / "current_uneven.toml"), str(tmp / f"{goal}_uneven.toml"))
-                )
-                out = tmp / f"{chain}-{goal}-{mode}"
-                seconds = make_plan(out, start, to, mode)
-                folders[chain, goal, mode] = out
-                print(f"planned {chain} current -> {goal} {mode} in {seconds:.1f} s", flush=True)
+        tags = {"uneven9": "uneven", "wheels9": "wheels"}
+        for chain, goal, mode in jobs:
+            start, to = (
+                ("current", goal)
+                if chain == "smsrs9"
+                else (str(tmp / f"current_{tags[chain]}.toml"),
+                      str(tmp / f"{goal}_{tags[chain]}.toml"))
+            )  # fmt: skip
+            out = tmp / f"{chain}-{goal}-{mode}"
+            seconds = make_plan(out, start, to, mode)
+            folders[chain, goal, mode] = out
+            print(f"planned {chain} current -> {goal} {mode} in {seconds:.1f} s", flush=True)
         print(
             f"\n{'plan':<34} {'turn MJ':>9} {'turn plan':>9} {'att fin':>9} {'att max':>9} "
             f"{'pos mm':>9} {'estimate':>9} {'track':>8} {'L N m s':>8} {'tau N m':>7} "

@@ -166,6 +166,7 @@ class AttitudeControl:
 
     def document(self) -> dict:
         """plan.json's description (SI, Σ_b)."""
+
         def one(v, norm):
             return float(v[0]) if norm else [float(x) for x in v]
 

@@ -432,7 +432,7 @@ def rate_bound_geometry(chain: Chain) -> RateBoundGeometry:
         if not row.fixed
     ]
     mods = chain.modules
-    off = np.array([np.linalg.norm(m.com_offset_m) for m in mods])
+    off = np.array([np.linalg.norm(np.asarray(m.com_offset_m, float)) for m in mods])
     side = ["a" if m.side == "base" else m.side for m in mods]
     x = np.array([arcs[s][m.link] for s, m in zip(side, mods)])
     moves = np.array([[m.side == s and k <= m.link for s, k in joints] for m in mods])
@@ -448,8 +448,8 @@ def rate_bound_geometry(chain: Chain) -> RateBoundGeometry:
         lever_m=np.where(moves, lever, 0.0),
         offset_m=dist @ mass / mass.sum(),
         mass_kg=mass,
-        inertia_norm_kg_m2=np.array([np.linalg.norm(I, 2) for I in inertia]),
-        inertia_floor_kg_m2=float(sum(np.linalg.eigvalsh(I)[0] for I in inertia)),
+        inertia_norm_kg_m2=np.array([np.linalg.norm(In, 2) for In in inertia]),
+        inertia_floor_kg_m2=float(sum(np.linalg.eigvalsh(In)[0] for In in inertia)),
     )
 
 

@@ -183,7 +183,7 @@ class _Bisection(Result):
 
 
 def _bisect(
-    clear: BatchClearance,
+    clear: Callable[[np.ndarray], np.ndarray],
     state_at: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray | None]],
     t: np.ndarray,
     drop: Callable[[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None], np.ndarray],

@@ -45,6 +45,7 @@ from ..model.fitness import Fitness, build_fitness
 from ..model.kinematics import pair_clearances_m
 from ..model.result import Result
 from ..progress import progress
+from .attitude.hold import hold_attitude_path
 from .attitude.physics import (
     ATTITUDE_TOL_DEG,
     WheelRows,
@@ -52,7 +53,6 @@ from .attitude.physics import (
     rotation_angle_deg,
     target_attitude,
 )
-from .attitude.hold import hold_attitude_path
 from .attitude.smooth import smooth_attitude_path
 from .attitude.spline import straight_spline
 from .endpoints import Endpoint, Endpoints, resolve_endpoints
@@ -354,6 +354,7 @@ def _attitude_path(chain: Chain, conf: Configurations, path: MotionPath, options
     band all along) near the free path, and the hint a refusal ends with; PlanningError when
     there is none."""
     mode, margin = options.base_attitude, options.clearance_margin_m
+    ap: Result
     with progress(f"base-attitude path ({mode})"):
         if mode == "hold":
             hint = (
@@ -399,7 +400,9 @@ def _wheel_candidates(chain: Chain, conf: Configurations, path: MotionPath,
         ))  # fmt: skip
     band, start = options.attitude_band_rad, None
     for _ in range(WHEEL_BANDS):  # the band, then a fifth of it: more reactionless, less torque
-        with progress(f"base-attitude path (hold, reactionless within {math.degrees(band):.2g} deg)"):
+        with progress(
+            f"base-attitude path (hold, reactionless within {math.degrees(band):.2g} deg)"
+        ):
             hp = hold_attitude_path(
                 chain, conf.q_start_rad, conf.q_goal_rad, band_rad=band, start=start,
                 waypoints_rad=path.waypoints_rad, clearance_margin_m=margin,

@@ -347,10 +347,10 @@ def _add_wheels(mj, spec, chain: Chain) -> None:
                     axis=np.eye(3)[axis].tolist())  # fmt: skip
         spec.add_actuator(name=f"wheel_{name}_motor", target=f"wheel_{name}_spin",
                           trntype=mj.mjtTrn.mjTRN_JOINT)  # fmt: skip
-    I = np.asarray(base.inertia_kg_m2, float) - 3 * WHEEL_INERTIA_KG_M2 * np.eye(3)
+    rest = np.asarray(base.inertia_kg_m2, float) - 3 * WHEEL_INERTIA_KG_M2 * np.eye(3)
     body.mass = float(base.mass_kg) - 3 * WHEEL_MASS_KG
     body.ipos = com.tolist()
-    body.fullinertia = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
+    body.fullinertia = [rest[0, 0], rest[1, 1], rest[2, 2], rest[0, 1], rest[0, 2], rest[1, 2]]
     body.explicitinertial = True
 
 
@@ -420,6 +420,7 @@ class _HermiteRate:
 def _wheel_report(chain: Chain, plan: PlanFolder, h_sim: np.ndarray) -> dict:
     """The rotors' momentum in the replay against the plan's and the wheels' capacity."""
     ctl = chain.attitude_control
+    assert ctl is not None  # read_plan_folder refuses wheels of a chain without them
     return {
         "momentum_peak_N_m_s": float(np.linalg.norm(h_sim, axis=1).max()),
         "momentum_share": float(ctl.momentum_share(h_sim).max()),
@@ -545,7 +546,9 @@ def simulate_plan(
             if k:
                 for _ in range(n_sub):
                     mj.mj_step(model, data)
-                    excursion = max(excursion, _quat_angle_deg(q_start[None], data.qpos[None, bq[3:]])[0])
+                    excursion = max(
+                        excursion, _quat_angle_deg(q_start[None], data.qpos[None, bq[3:]])[0]
+                    )
             # mj_step leaves the derived quantities of the state before its last step
             mj.mj_forward(model, data)
             if raised:

@@ -138,8 +138,16 @@ def test_bad_chain_row(tmp_path):
 def test_hash_is_the_fields_hash_computed_once_and_not_pickled(chain):
     import pickle
 
-    expected = hash((chain.name, chain.source, chain.rows_a, chain.rows_b, chain.modules,
-                     chain.attitude_control))
+    expected = hash(
+        (
+            chain.name,
+            chain.source,
+            chain.rows_a,
+            chain.rows_b,
+            chain.modules,
+            chain.attitude_control,
+        )
+    )
     assert hash(chain) == expected and hash(chain) == expected
     assert "_hash" not in pickle.loads(pickle.dumps(chain)).__dict__
     assert {chain: 1}[chain] == 1

@@ -340,4 +340,3 @@ def test_a_bad_attitude_control_is_one_line_naming_the_field(tmp_path, table, na
     with pytest.raises(InputError) as err:
         load_chain(path)
     assert f"attitude_control.{named}" in str(err.value) and "\n" not in str(err.value)
-

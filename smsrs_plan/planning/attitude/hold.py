@@ -32,10 +32,10 @@ from ...model.dynamics import momentum_maps, momentum_rate_bounds, rate_bound_ge
 from ...model.result import Result
 from ...model.rotations import matrix_to_rotvec, rotvec_to_matrix
 from ..motion_check import _bisect
+from .hold_solver import BandSQP, QPs, reactionless
 from .magnus import MagnusGrid, end_rotation
 from .physics import rotation_angle_deg
 from .problem import HoldProblem
-from .hold_solver import BandSQP, QPs, reactionless
 from .smooth import _base_spline, _independent_end, certify_spline
 
 __all__ = ["HoldPathResult", "certify_band", "hold_attitude_path"]

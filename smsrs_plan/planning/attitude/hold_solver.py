@@ -37,6 +37,7 @@ log = logging.getLogger("smsrs_plan.attitude")
 
 INF = 1e20  # CasADi's conic takes ±inf as "no bound"; a finite stand-in keeps the rows dense
 QPS = "daqp"  # the conic plugin of every step
+TURN_RAD = math.radians(10)  # the first fall the band SQP asks of an excursion
 
 
 class _DenseQP:
@@ -139,7 +140,7 @@ class BandSQP:
 
     def __init__(self, pb: HoldProblem, qps: QPs, *, frac=0.8, merit_frac=0.85,
                  end_tol_rad=3.5e-5, mu=100.0, mu_end=1000.0, kappa=1e4, rho=3000.0,
-                 turn_rad=math.radians(10)):  # fmt: skip
+                 turn_rad=TURN_RAD):  # fmt: skip
         from scipy.linalg import cho_factor, cho_solve  # noqa: PLC0415 (only when a path is solved)
 
         self.pb, self.qps = pb, qps

@@ -192,8 +192,7 @@ def free_floating_report(
     """
     Q, V = np.asarray(trajectory.q_rad, float), np.asarray(trajectory.qd_rad_s, float)
     t = np.asarray(trajectory.t_s, float)
-    kw = dict(substeps=substeps, R0=R0, p0_m=p0_m, held=held)
-    poses = base_poses(chain, Q, qd_rad_s=V, t_s=t, **kw)
+    poses = base_poses(chain, Q, qd_rad_s=V, t_s=t, substeps=substeps, R0=R0, p0_m=p0_m, held=held)
     N = len(Q)
     maps = momentum_maps(chain, Q)
     Aw, H = maps.A_omega, maps.H
@@ -201,7 +200,9 @@ def free_floating_report(
     hold = np.linalg.norm(np.einsum("kij,kj->ki", H, V), axis=1)
     if N >= 3 and not held:  # the same integration on every second sample (ending on the last)
         idx = np.r_[np.arange(0, N - 1, 2), N - 1]
-        coarse = base_poses(chain, Q[idx], qd_rad_s=V[idx], t_s=t[idx], **kw)
+        coarse = base_poses(
+            chain, Q[idx], qd_rad_s=V[idx], t_s=t[idx], substeps=substeps, R0=R0, p0_m=p0_m
+        )
         err = rotation_angle_deg(coarse.R[-1].T @ poses.R[-1]) / 3
     else:
         err = 0.0

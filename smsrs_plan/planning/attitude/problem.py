@@ -22,7 +22,7 @@ A problem that bounds the attitude along the way adds its rows from
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -279,6 +279,10 @@ class AttitudeProblem:
 # ---- hold: the attitude within a band along the whole path ---------------------------------
 
 
+def _unset() -> np.ndarray:
+    return np.empty(0)  # what an iterate of the other kind leaves out
+
+
 @dataclass
 class HoldIterate:
     """The hold problem's values at one decision ``x``: the attitude after each Magnus step
@@ -287,7 +291,7 @@ class HoldIterate:
     ``end_goal``) and its largest component ``end``; the clearances ``c``, ``Gc``; with
     derivatives ``G`` (N, 3, x.size) of the attitudes, ``J_end`` (3, x.size), the time
     surrogate ``T``, ``gT``, ``HT``; for the reactionless phase the rates ``u`` (2N, 3) and
-    ``Ju`` (2N·3, x.size) instead."""
+    ``Ju`` (2N·3, x.size) instead (what an iterate leaves out is empty)."""
 
     x: np.ndarray
     th: np.ndarray
@@ -297,13 +301,13 @@ class HoldIterate:
     end: float
     c: np.ndarray
     Gc: np.ndarray
-    G: np.ndarray | None = None
-    J_end: np.ndarray | None = None
+    G: np.ndarray = field(default_factory=_unset)
+    J_end: np.ndarray = field(default_factory=_unset)
     T: float = math.nan
-    gT: np.ndarray | None = None
-    HT: np.ndarray | None = None
-    u: np.ndarray | None = None
-    Ju: np.ndarray | None = None
+    gT: np.ndarray = field(default_factory=_unset)
+    HT: np.ndarray = field(default_factory=_unset)
+    u: np.ndarray = field(default_factory=_unset)
+    Ju: np.ndarray = field(default_factory=_unset)
 
 
 class HoldProblem:
