@@ -60,6 +60,7 @@ __all__ = [
     "sampled_collision",
     "BatchClearance",
     "batch_clearance",
+    "bisect_bound",
 ]
 
 _EDGE_MIN_WIDTH = 2.0**-24  # certify_segment bisects an edge down to 2^-24 of its length
@@ -245,6 +246,23 @@ def _bisect(
     return _Bisection(
         status=status, lower=lower, times=seen_t, clearances=seen_c, n_checks=n_checks
     )
+
+
+def bisect_bound(
+    values_at: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    t: np.ndarray,
+    drop: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+    *,
+    slack: Callable[[np.ndarray], np.ndarray],
+    min_width: float,
+    max_checks: float,
+) -> _Bisection:
+    """The bisection of :func:`_bisect` for a quantity other than a clearance (the base's room in
+    its attitude band, :mod:`smsrs_plan.planning.attitude.hold`): ``values_at(t)`` gives the
+    values (len(t), k) that must stay positive and the rates (len(t), m) ``drop`` bounds their
+    fall with; the same bound ``(c_a + c_b − drop)/2``, slack and stopping rules."""
+    return _bisect(lambda X: X, values_at, t, drop, margin=0.0, slack=slack,
+                   min_width=min_width, max_checks=max_checks)  # fmt: skip
 
 
 def certify_segment(

@@ -31,12 +31,12 @@ from ...model.chain import Chain
 from ...model.dynamics import momentum_maps, momentum_rate_bounds, rate_bound_geometry
 from ...model.result import Result
 from ...model.rotations import matrix_to_rotvec, rotvec_to_matrix
-from ..motion_check import _bisect
+from ..motion_check import bisect_bound
 from .hold_solver import BandSQP, QPs, reactionless
 from .magnus import MagnusGrid, end_rotation
 from .physics import rotation_angle_deg
 from .problem import HoldProblem
-from .smooth import _base_spline, _independent_end, certify_spline
+from .smooth import base_spline, certify_spline, independent_end
 
 __all__ = ["HoldPathResult", "certify_band", "hold_attitude_path"]
 
@@ -120,9 +120,8 @@ def certify_band(chain: Chain, path, band_rad: float, *, steps: int = 512,
         lam = np.maximum(geom.inertia_floor_kg_m2, (va[:, 1] + vb[:, 1] - I_rate * w) / 2)
         return (w * (va[:, 0] + vb[:, 0] + h_rate * w) / (2 * lam))[:, None]
 
-    run = _bisect(
-        lambda X: X, state_at, s, drop, margin=0.0,
-        slack=lambda ends: np.maximum(1e-9, np.minimum(target_rad, ends / 2)),
+    run = bisect_bound(
+        state_at, s, drop, slack=lambda ends: np.maximum(1e-9, np.minimum(target_rad, ends / 2)),
         min_width=1e-7, max_checks=max_checks,
     )  # fmt: skip
     sampled = band_rad - err - float(np.concatenate([np.ravel(c) for c in run.clearances]).min())
@@ -183,7 +182,7 @@ def hold_attitude_path(
     q0, q1 = np.asarray(q_start_rad, float), np.asarray(q_goal_rad, float)
     with threadpool_limits(1, user_api="blas"):  # small matrices: threads only contend
         pb = HoldProblem(
-            chain, _base_spline(chain, q0, q1, waypoints_rad, n_control), band_rad=band_rad,
+            chain, base_spline(chain, q0, q1, waypoints_rad, n_control), band_rad=band_rad,
             compiled=compiled, n_steps=n_steps, n_clear=n_clear, margin_m=clearance_margin_m,
             buffer_m=0.002, band_m=0.03, max_rows=300,
         )  # fmt: skip
@@ -252,7 +251,7 @@ def _result(pb: HoldProblem, sqp: BandSQP, it, status, band, check, err, tol_deg
     within = bool(np.all(lo >= chain.q_min_rad) and np.all(hi <= chain.q_max_rad))
     certified = bool(status == "met" and band is not None and band.success and check is not None
                      and check.success and err <= tol_deg and within)  # fmt: skip
-    err_independent = rotation_angle_deg(_independent_end(chain, path)) if certified else math.nan
+    err_independent = rotation_angle_deg(independent_end(chain, path)) if certified else math.nan
     ok = certified and err_independent <= 10 * tol_deg
     best = min(sqp.best_e, it.e)
     if ok:

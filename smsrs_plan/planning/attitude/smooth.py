@@ -58,7 +58,7 @@ class AttitudePathResult(Result):
     """
 
 
-def _independent_end(chain, path) -> np.ndarray:
+def independent_end(chain, path) -> np.ndarray:
     """The end attitude (relative to the start) along ``path`` by the project's own integrator
     (:func:`~smsrs_plan.planning.attitude.physics.base_poses`: midpoint exponential steps on the
     cubic Hermite curves through 513 samples and their derivatives, 4 steps each)."""
@@ -132,7 +132,7 @@ class _Attempt:
         self.measure()
 
 
-def _base_spline(chain, q0, q1, waypoints_rad, n_control: int) -> SplinePath:
+def base_spline(chain, q0, q1, waypoints_rad, n_control: int) -> SplinePath:
     """The straight segment, or the fit to a detour's waypoints (``4·segments + 6`` points)."""
     if waypoints_rad is None or len(waypoints_rad) <= 2:
         return straight_spline(q0, q1, n_control)
@@ -196,7 +196,7 @@ def _attempt(
     """One homotopy of :func:`smooth_attitude_path` (its first asked turn ``turn_deg``).
 
     Settings (:class:`_Settings`): ``tol_deg`` (the end attitude the solver's fine integration
-    must meet; the independent one, :func:`_independent_end`, within ``independent_tol_deg``);
+    must meet; the independent one, :func:`independent_end`, within ``independent_tol_deg``);
     ``n_control`` control points of a straight base path (a detour's fit has
     ``4·segments + 6``); ``n_steps`` Magnus steps (refined up to 4x when the fine integration
     disagrees); ``n_clear`` clearance samples, which must keep margin + ``clearance_buffer_m``,
@@ -209,7 +209,7 @@ def _attempt(
     q0, q1 = np.asarray(q_start_rad, float), np.asarray(q_goal_rad, float)
     G = np.asarray(attitude_change, float)
     margin = float(clearance_margin_m)
-    base = _base_spline(chain, q0, q1, waypoints_rad, cfg.n_control)
+    base = base_spline(chain, q0, q1, waypoints_rad, cfg.n_control)
     pb = AttitudeProblem(
         chain, base, G, compiled=cfg.compiled, n_steps=cfg.n_steps, n_clear=cfg.n_clear,
         n_time=cfg.n_time, p_norm=cfg.p_norm, margin_m=margin, buffer_m=cfg.clearance_buffer_m,
@@ -230,7 +230,7 @@ def _result(a: _Attempt, cfg: _Settings, seconds: float) -> AttitudePathResult:
     assert path is not None
     err_independent = math.nan
     if check is not None and check.success:  # integrated again by another method
-        err_independent = rotation_angle_deg(a.goal.T @ _independent_end(chain, path))
+        err_independent = rotation_angle_deg(a.goal.T @ independent_end(chain, path))
     lo, hi = path.range_rad()
     within = bool(np.all(lo >= chain.q_min_rad) and np.all(hi <= chain.q_max_rad))
     ok = bool(
