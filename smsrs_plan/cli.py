@@ -20,19 +20,19 @@ if __name__ == "__main__":  # python -m smsrs_plan.cli: the interrupt policy bef
 import argparse
 import contextlib
 import dataclasses
+import functools
 import io
 import json
 import logging
-import math
 import os
 import sys
 import traceback
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import NoReturn, TextIO
+from typing import Any, NoReturn, TextIO
 
-from . import interrupts, sim
+from . import interrupts, memory, sim
 from .model import bounds
 from .model.files import InputError, printable
 from .writing import OutputError
@@ -58,6 +58,19 @@ EXIT_CODES = {
 log = logging.getLogger("smsrs_plan")
 
 
+def _prepare_memory(*, with_scipy: bool = False) -> None:
+    """Before a command computes (its input checked), the work buffers of the BLAS libraries it
+    will use are allocated (:func:`memory.warm_blas`): memory too short for them is a
+    MemoryError now, not an exit 1 from inside OpenBLAS later. ``with_scipy``: scipy's too (a plan
+    whose base attitude is kept or targeted: its smooth path imports scipy.linalg anyway)."""
+    import numpy  # noqa: F401 (the command loads it anyway)
+
+    if with_scipy:
+        import scipy.linalg  # noqa: F401
+
+    memory.warm_blas()
+
+
 def _ik(args: argparse.Namespace) -> int:
     from .ik.solve import describe, solve_ik
     from .model.cases import load_case
@@ -66,6 +79,7 @@ def _ik(args: argparse.Namespace) -> int:
 
     chain = load_chain(args.chain) if args.chain else None
     case = load_case(args.case, chain)
+    _prepare_memory()
     compiled = {None: None, "cached": "cached", "yes": True, "no": False}[args.compiled]
     res = solve_ik(
         case,
@@ -108,6 +122,7 @@ def _bench(args: argparse.Namespace) -> int:
     case_files: dict[str, str] = {}  # a case's name -> the name or path it was given as
     for case in cases:
         case_files.setdefault(load_case(case).name, case)  # bad names fail here, before any run
+    _prepare_memory()  # the pool's workers inherit the buffers
     rows, histories = run_bench(
         cases,
         algorithms,
@@ -131,7 +146,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from .planning.output.render import start_drawers
+    from .planning.output.drawers import start_drawers
 
     start_drawers(animation=args.animation)  # they import matplotlib while this plans
     from .planning.output.files import check_plan_dir, write_plan
@@ -142,6 +157,7 @@ def _plan(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else None
     # a bad --out fails in milliseconds, before the solve (the default one: its parent "out")
     check_plan_dir(out) if out is not None else check_output_dir(Path("out"))
+    _prepare_memory(with_scipy=args.base_attitude != "free")
     try:
         res = plan(args.from_, args.to, chain=args.chain, options=_plan_options(args))
     except CompromiseError as err:
@@ -154,14 +170,11 @@ def _plan(args: argparse.Namespace) -> int:
         print(f"smsrs-plan: no plan: {err}", file=sys.stderr)
         return EXIT_NO_PLAN
     if res.ik is not None and not res.ik.reached:
-        worst = max(res.ik.pairs, key=lambda p: p["fitness"])
         log.warning(
-            f"warning: the goal {res.goal.name} is only a best compromise (fitness "
-            f"{res.ik.fitness:.3e}; {worst['from']} -> {worst['to']} off by "
-            f"{worst['position_error_m'] * 1e3:.1f} mm, {worst['attitude_error_deg']:.1f} "
-            "deg); the plan goes there (--strict refuses)"
+            f"warning: the goal {res.goal.name} is only {res.ik.compromise()}; the plan goes there "
+            "(--strict refuses)"
         )
-    written = write_plan(res, out, animation=args.animation)
+    written = write_plan(res, out, animation=args.animation, viewer=args.viewer)
     out, doc = written.path, written.document
     where = f"files in {printable(out)}/: {', '.join(doc['files'])}"
     if args.json:
@@ -189,10 +202,48 @@ def _export(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _simulate(args: argparse.Namespace) -> int:
-    from .sim.mujoco import describe_simulation, simulate_plan
+def _view(args: argparse.Namespace) -> int:
+    import webbrowser
 
-    rep = simulate_plan(args.plan_dir)
+    from .planning.attitude.physics import base_poses
+    from .planning.output.viewer import VIEWER_FILE, folder_page_data, page_html
+    from .sim.mujoco import read_plan_folder
+    from .writing import write_atomic
+
+    folder = read_plan_folder(args.plan_dir)  # exit 2 for a folder that is not a plan
+    path = Path(folder.path) / VIEWER_FILE
+    p_base_m = base_poses(  # the base's position in Σ_I, integrated again along the samples
+        folder.chain,
+        folder.q_rad,
+        qd_rad_s=folder.qd_rad_s,
+        t_s=folder.t_s,
+        R0=folder.R_start,
+        p0_m=folder.p_start_m,
+    ).p_m
+    try:
+        write_atomic(path, page_html(folder_page_data(folder, p_base_m)))
+    except OSError as err:
+        raise OutputError(path, f"cannot be written ({err.strerror or err})") from None
+    print(path)
+    if args.open:
+        uri = path.resolve().as_uri()
+        try:
+            opened = webbrowser.open(uri)
+        except webbrowser.Error:
+            opened = False
+        if not opened:
+            log.warning(f"warning: no web browser found: open {uri}")
+    return EXIT_OK
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from .sim.mujoco import EngineMissing, describe_simulation, simulate_plan
+
+    _prepare_memory()
+    try:
+        rep = simulate_plan(args.plan_dir)
+    except EngineMissing as err:  # an optional extra not installed: exit 2, one line
+        raise InputError("simulate", None, err.problem) from None
     if args.json:
         print(json.dumps(rep.to_json_dict(), indent=2))
     else:
@@ -204,41 +255,44 @@ def _short(text: str) -> str:
     return repr(text if len(text) <= 40 else text[:37] + "...")
 
 
-def _positive_float(text: str) -> float:
-    """An argparse type: a finite number > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, not {_short(text)}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, not {_short(text)}")
-    return value
+def _typed(
+    whole: bool,
+    check: Callable[[Any], Any],
+    name: str,
+    scale: float = 1.0,
+    out_of: Callable[[str], str] | None = None,
+):
+    """An argparse type: the text read as a whole number (``whole``) or a number (times
+    ``scale``: a value in degrees for a field in radians), then checked by ``check`` (a check of
+    :mod:`~smsrs_plan.model.bounds` or of an option, whose messages start with ``name``; a
+    refusal says ``out_of(text)`` when given): one rule for the API and the command line."""
 
-
-def _whole_number(minimum: int, rule: str, maximum: int | None = None):
-    """An argparse type: a whole number ≥ ``minimum`` (and ≤ ``maximum``); ``rule`` says so."""
-
-    def parse(text: str) -> int:
+    def parse(text: str):
         try:
-            value = int(text)
+            value = int(text) if whole else float(text) * scale
         except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"must be a whole number, not {_short(text)}"
-            ) from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"{rule}, not {value}")
-        if maximum is not None and value > maximum:
-            raise argparse.ArgumentTypeError(f"must be at most {maximum}, not {value}")
-        return value
+            what = "a whole number" if whole else "a number"
+            raise argparse.ArgumentTypeError(f"must be {what}, not {_short(text)}") from None
+        try:
+            return check(value)
+        except (TypeError, ValueError) as err:
+            message = out_of(text) if out_of else str(err).removeprefix(f"{name} ")
+            raise argparse.ArgumentTypeError(message) from None
 
     return parse
 
 
+def _bounded(whole: bool, check: Callable[..., Any], **limits: Any):
+    """An argparse type checked by one of :mod:`~smsrs_plan.model.bounds`' checks."""
+    return _typed(whole, functools.partial(check, name="value", **limits), "value")
+
+
+_positive_float = _bounded(False, bounds.check_real, minimum=0.0, strict_minimum=True)
+_seed = _bounded(True, bounds.check_seed)
+
+
 def _count(maximum: int):
-    return _whole_number(1, "must be at least 1", maximum)
-
-
-_seed = _whole_number(0, "must not be negative", bounds.SEED_MAX)
+    return _bounded(True, bounds.check_count, maximum=maximum)
 
 
 def _option_type(name: str, scale: float = 1.0):
@@ -247,23 +301,13 @@ def _option_type(name: str, scale: float = 1.0):
     own check (one rule for the API and the command line)."""
     from .planning.options import check_option, option_kind
 
-    kind = option_kind(name)
+    def out_of(text: str) -> str:  # the bounds in the command line's unit
+        low, high = _bound(name, "minimum", scale), _bound(name, "maximum", scale)
+        return f"must be within {low} .. {high}, not {text}"
 
-    def parse(text: str):
-        try:
-            value = int(text) if kind in ("seed", "count") else float(text) * scale
-        except ValueError:
-            what = "a whole number" if kind in ("seed", "count") else "a number"
-            raise argparse.ArgumentTypeError(f"must be {what}, not {_short(text)}") from None
-        try:
-            return check_option(name, value)
-        except (TypeError, ValueError) as err:
-            message = str(err).removeprefix(f"{name} ")
-            if scale != 1.0:  # the bounds in the command line's unit
-                message = f"must be within {_bound(name, 'minimum', scale)} .. {_bound(name, 'maximum', scale)}, not {text}"
-            raise argparse.ArgumentTypeError(message) from None
-
-    return parse
+    whole = option_kind(name) in ("seed", "count")
+    check = functools.partial(check_option, name)
+    return _typed(whole, check, name, scale, out_of if scale != 1.0 else None)
 
 
 def _bound(name: str, which: str, scale: float) -> str:
@@ -368,32 +412,8 @@ def _common_options() -> _Parser:
     return common
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
-
-    common = _common_options()
-    parser = _Parser(
-        prog="smsrs-plan",
-        description="Inverse kinematics and reconfiguration planning for space modular "
-        "self-reconfigurable satellites.",
-        epilog=_exit_code_text(),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    parser.add_argument("--version", action="version", version=f"smsrs-plan {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    epilog = _exit_code_text()
-
-    def command(name: str, *, help: str, description: str) -> _Parser:
-        """A subcommand: the common options, the exit codes after its help."""
-        return sub.add_parser(
-            name,
-            help=help,
-            description=description,
-            parents=[common],
-            epilog=epilog,
-            formatter_class=argparse.RawDescriptionHelpFormatter,
-        )
-
+def _ik_command(command: Callable[..., _Parser]) -> None:
+    """The ``ik`` subcommand's options (``command``: :func:`build_parser`'s factory)."""
     ik = command(
         "ik",
         help="solve the inverse kinematics of a case",
@@ -430,13 +450,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ik.set_defaults(run=_ik)
 
+
+def _plan_command(command: Callable[..., _Parser]) -> None:
+    """The ``plan`` subcommand's options (``command``: :func:`build_parser`'s factory)."""
     pl = command(
         "plan",
         help="plan the motion from a configuration to the one a task asks for",
         description="Plan a collision-free, jerk-limited joint trajectory from a start "
         "configuration to the configuration a task asks for, and write "
-        "trajectory.csv, plan.json, configuration.png, trajectory.png "
-        "and animation.gif (animation.mp4 when ffmpeg is present).",
+        "trajectory.csv, plan.json, configuration.png, trajectory.png, "
+        "animation.gif (animation.mp4 when ffmpeg is present) and plan.html (the plan in a "
+        "web browser).",
     )
     pl.add_argument(
         "--from",
@@ -467,9 +491,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="skip animation.gif (animation.mp4 with ffmpeg), the film of the motion "
         "(drawn beside the figures, in a process of its own: benchmarks/plan_time.py)",
     )
+    pl.add_argument(
+        "--no-viewer",
+        dest="viewer",
+        action="store_false",
+        help="skip plan.html, the plan in a browser (smsrs-plan view writes it later)",
+    )
     pl.add_argument("--json", action="store_true", help="print plan.json's content on stdout too")
     pl.set_defaults(run=_plan)
 
+
+def _bench_command(command: Callable[..., _Parser]) -> None:
+    """The ``bench`` subcommand's options (``command``: :func:`build_parser`'s factory)."""
     bench = command(
         "bench",
         help="compare the IK algorithms over many seeded runs",
@@ -529,6 +562,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.set_defaults(run=_bench)
 
+
+def _export_command(command: Callable[..., _Parser]) -> None:
+    """The ``export`` subcommand's options (``command``: :func:`build_parser`'s factory)."""
     export = command(
         "export",
         help="write the chain in another tool's format (URDF)",
@@ -543,6 +579,9 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--out", help="file to write (default <chain name>.urdf; - for stdout)")
     export.set_defaults(run=_export)
 
+
+def _simulate_command(command: Callable[..., _Parser]) -> None:
+    """The ``simulate`` subcommand's options (``command``: :func:`build_parser`'s factory)."""
     simulate = command(
         "simulate",
         help="replay a plan in the MuJoCo physics engine and compare the base's motion",
@@ -561,6 +600,60 @@ def build_parser() -> argparse.ArgumentParser:
     )
     simulate.add_argument("--json", action="store_true", help="print the report as JSON")
     simulate.set_defaults(run=_simulate)
+
+
+def _view_command(command: Callable[..., _Parser]) -> None:
+    """The ``view`` subcommand's options (``command``: :func:`build_parser`'s factory)."""
+    view = command(
+        "view",
+        help="write plan.html for a plan folder and open it in the web browser",
+        description="Write (or refresh) PLAN_DIR/plan.html from its plan.json and "
+        "trajectory.csv: one self-contained page that works offline, the satellite in 3D "
+        "on a time slider beside the joint angles and rates, the clearance and the base's "
+        "attitude; then open it in the default web browser, when there is one.",
+    )
+    view.add_argument("plan_dir", metavar="PLAN_DIR", help="a folder written by smsrs-plan plan")
+    view.add_argument(
+        "--no-open", dest="open", action="store_false", help="write plan.html, do not open it"
+    )
+    view.set_defaults(run=_view)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    common = _common_options()
+    parser = _Parser(
+        prog="smsrs-plan",
+        description="Inverse kinematics and reconfiguration planning for space modular "
+        "self-reconfigurable satellites.",
+        epilog=_exit_code_text(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"smsrs-plan {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    epilog = _exit_code_text()
+
+    def command(name: str, *, help: str, description: str) -> _Parser:
+        """A subcommand: the common options, the exit codes after its help."""
+        return sub.add_parser(
+            name,
+            help=help,
+            description=description,
+            parents=[common],
+            epilog=epilog,
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+
+    for add in (
+        _ik_command,
+        _plan_command,
+        _bench_command,
+        _export_command,
+        _simulate_command,
+        _view_command,
+    ):
+        add(command)
     return parser
 
 
@@ -571,6 +664,21 @@ def _configure_logging(args: argparse.Namespace, stream: TextIO | None) -> None:
     log.handlers[:] = [handler]
     log.setLevel(level)
     log.propagate = False
+
+
+@contextlib.contextmanager
+def _logging_to(args: argparse.Namespace, stream: TextIO | None) -> Iterator[None]:
+    """The ``smsrs_plan`` logger writes to ``stream`` while the command runs
+    (:func:`_configure_logging`), and is as it was afterwards: a program that runs
+    :func:`main` and then the API does not log to a stream that has since closed."""
+    handlers, level, propagate = log.handlers[:], log.level, log.propagate
+    _configure_logging(args, stream)
+    try:
+        yield
+    finally:
+        log.handlers[:] = handlers
+        log.setLevel(level)
+        log.propagate = propagate
 
 
 def _one_line(text: object) -> str:
@@ -728,9 +836,9 @@ def _say(stream: TextIO | None, text: str) -> None:
 
 def _start_drawers_early(argv: list[str]) -> None:
     """``plan``: start the drawing processes before this process imports anything else (they
-    import matplotlib while it plans; planning/render.py). Idempotent: ``_plan`` asks again."""
+    import matplotlib while it plans; planning/output/drawers.py). Idempotent: ``_plan`` asks again."""
     if argv[:1] == ["plan"] and not {"-h", "--help"} & set(argv):
-        from .planning.output.render import start_drawers
+        from .planning.output.drawers import start_drawers
 
         start_drawers(animation="--no-animation" not in argv)
 
@@ -764,6 +872,7 @@ def run() -> None:
     that a library's own ``PyRun_*`` call swallowed (OMPL's bindings, during an import) would
     turn a normal exit into a death by SIGINT (CPython's ``_Py_UnhandledKeyboardInterrupt``)."""
     argv = sys.argv[1:]
+    memory.one_blas_thread_unless_set()  # before numpy loads: see smsrs_plan/memory.py
     try:
         code = main(argv)
     finally:
@@ -786,9 +895,12 @@ def _main(argv: list[str] | None) -> int:
         interrupts.settle()
         _say(sys.stderr, "smsrs-plan: interrupted")
         return EXIT_INTERRUPTED
-    with _output_streams(args.quiet) as err_stream, warnings.catch_warnings(record=True) as caught:
+    with (
+        _output_streams(args.quiet) as err_stream,
+        _logging_to(args, err_stream),
+        warnings.catch_warnings(record=True) as caught,
+    ):
         warnings.simplefilter("always")
-        _configure_logging(args, err_stream)
         try:
             code = args.run(args)
             interrupts.check()  # swallowed on the way (by IPOPT, a callback): the run is void
@@ -814,10 +926,16 @@ def _failure(
     if isinstance(err, OutputError):
         _say(stream, f"smsrs-plan: cannot write output: {_one_line(err)}")
         return EXIT_OUTPUT
-    # a bug, not the user's input: say so in one line
+    # a bug, not the user's input (or memory ran out): say so in one line
     if args.verbose and stream is not None:
         traceback.print_exception(err, file=stream)
     hint = "" if args.verbose else " (run with --verbose for the traceback)"
+    if memory.out_of_memory(err):
+        said = _one_line(err) or "out of memory"
+        if not isinstance(err, MemoryError):
+            said = f"out of memory ({type(err).__name__}: {said})"
+        _say(stream, f"smsrs-plan: internal error: MemoryError: {said}")
+        return EXIT_INTERNAL
     _say(stream, f"smsrs-plan: internal error: {type(err).__name__}: {_one_line(err)}{hint}")
     return EXIT_INTERNAL
 

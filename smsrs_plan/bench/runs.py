@@ -27,6 +27,7 @@ import io
 import logging
 import math
 import os
+import signal
 import time
 import warnings
 from collections.abc import Callable, Iterable
@@ -35,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import interrupts
 from ..ik.solve import solve_ik
 from ..model.cases import load_case
 from ..model.chain import load_chain
@@ -72,6 +74,7 @@ CSV_FIELDS = (
     "polish_time_s",
     "q_deg",
 )
+WORKERS_END_S = 3.0  # after Ctrl-C, the pool's workers are terminated and reaped within this
 # the columns f_pose (Eq. 16) and f_ca (Eq. 18) were once named so; read_runs still reads them
 LEGACY_FIELDS = {"pose_error": "f_pose", "collision_penalty": "f_ca"}
 
@@ -145,6 +148,49 @@ def _run_one(task: tuple) -> tuple[dict, dict | None]:
     return row, history
 
 
+def _worker_start() -> None:
+    """A pool worker dies at Ctrl-C: SIGINT's default action, at once even inside C code, and
+    the compiler it may be running (the compile cache's gcc, in the same process group) dies of
+    the same SIGINT. It says nothing more; the bench's process decides the exit
+    (:func:`_run_on_pool`). (Ignored instead, the SIGINT stayed ignored in the gcc a worker
+    started, which outlived the bench; handled, the workers printed their progress on until
+    the bench terminated them, up to 1.7 s later on a loaded machine.)"""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def _end_workers(workers: list, deadline_s: float = WORKERS_END_S) -> None:
+    """Terminate the pool's ``workers`` and reap them, within ``deadline_s`` in all (a loaded
+    machine takes a while to tear 16 processes down); those still there then are killed."""
+    for worker in workers:
+        worker.terminate()
+    end = time.monotonic() + deadline_s
+    for worker in workers:
+        worker.join(max(0.0, end - time.monotonic()))
+    for worker in workers:
+        if worker.is_alive():
+            worker.kill()
+            worker.join(0.5)
+
+
+def _run_on_pool(tasks: list[tuple], jobs: int, done: Callable) -> None:
+    """Every task on a pool of ``jobs`` processes, ``done(i, row, history)`` as each finishes.
+    On an interrupt (or any error) the queued runs are cancelled and the running ones ended at
+    once (their workers terminated), not waited for: with 16 workers of long runs, leaving the
+    pool's block waited for every running run (75-129 s after Ctrl-C)."""
+    pool = ProcessPoolExecutor(max_workers=jobs, initializer=_worker_start)
+    try:
+        futures = [pool.submit(_run_one, task) for task in tasks]
+        for i, fut in enumerate(as_completed(futures), 1):
+            done(i, *fut.result())
+    except BaseException:
+        # the live workers (Python 3.14 has pool.terminate_workers() for this)
+        workers = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        _end_workers(workers)
+        raise
+    pool.shutdown(wait=True)
+
+
 def run_bench(
     cases: Iterable[str],
     algorithms: Iterable[str],
@@ -175,6 +221,7 @@ def run_bench(
     t0 = time.perf_counter()
 
     def done(i: int, row: dict, history) -> None:
+        interrupts.check()  # after Ctrl-C no run is reported (the interrupt ends the bench)
         rows.append(row)
         if history is not None:
             histories[(row["case"], row["algorithm"], row["seed"])] = history
@@ -188,16 +235,13 @@ def run_bench(
     if scheduler is not None:
         from .cluster import map_on_cluster
 
-        for i, (row, history) in enumerate(map_on_cluster(_run_one, tasks, scheduler), 1):
-            done(i, row, history)
+        finished = iter(range(1, len(tasks) + 1))
+        map_on_cluster(_run_one, tasks, scheduler, lambda result: done(next(finished), *result))
     elif jobs <= 1:
         for i, task in enumerate(tasks, 1):
             done(i, *_run_one(task))
     else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(_run_one, task) for task in tasks]
-            for i, fut in enumerate(as_completed(futures), 1):
-                done(i, *fut.result())
+        _run_on_pool(tasks, jobs, done)
     order_c = {c: i for i, c in enumerate(cases)}
     order_a = {a: i for i, a in enumerate(algorithms)}
     rows.sort(

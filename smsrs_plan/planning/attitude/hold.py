@@ -42,6 +42,7 @@ __all__ = ["HoldPathResult", "certify_band", "hold_attitude_path"]
 
 log = logging.getLogger("smsrs_plan.attitude")
 
+BAND_RESOLUTION_RAD = 1e-9  # an interval whose excursion cannot grow by more is settled
 _GAUSS = math.sqrt(3) / 6  # a Magnus step's Gauss points: its middle ∓ h·√3/6
 _MAGNUS_C = math.sqrt(3) / 12  # θ = (u₁ + u₂)/2 + (√3/12) u₁ × u₂
 
@@ -89,7 +90,8 @@ def certify_band(chain: Chain, path, band_rad: float, *, steps: int = 512,
     own inertias), ``ḣ``, ``İ`` the bounds of
     :func:`~smsrs_plan.model.dynamics.momentum_rate_bounds` with ``|q'|`` bounded as in
     ``check_timed`` and ``|q''| ≤ path.derivative_bound(2)``. Intervals whose bound is not below
-    the band by ``min(target_rad, half the room at their ends)`` are halved.
+    the band by ``min(target_rad, half the room at their ends)`` are halved (one within the band
+    whose bound cannot change by more than :data:`BAND_RESOLUTION_RAD` is settled).
 
     Returns ``success``, ``status`` (``certified``, ``exceeded``: a checked point is beyond
     the band, ``unsettled``), ``bound_rad`` (the certified largest excursion), ``sampled_max_rad``
@@ -122,10 +124,12 @@ def certify_band(chain: Chain, path, band_rad: float, *, steps: int = 512,
 
     run = bisect_bound(
         state_at, s, drop, slack=lambda ends: np.maximum(1e-9, np.minimum(target_rad, ends / 2)),
-        min_width=1e-7, max_checks=max_checks,
+        resolution=BAND_RESOLUTION_RAD, max_checks=max_checks,
     )  # fmt: skip
     sampled = band_rad - err - float(np.concatenate([np.ravel(c) for c in run.clearances]).min())
-    status = {"collision": "exceeded"}.get(run.status, run.status)
+    status = {"collision": "exceeded", "contact": "unsettled", "checks": "unsettled"}.get(
+        run.status, run.status
+    )
     return Result(
         success=status == "certified", status=status,
         bound_rad=band_rad - run.lower if status == "certified" else math.inf,

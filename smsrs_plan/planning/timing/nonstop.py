@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from ruckig import Trajectory
 
+from ...model import bounds
 from ...model.chain import Chain
 from ..motion_check import MotionCheck, check_timed
 from .trajectory import (
@@ -42,10 +43,11 @@ from .trajectory import (
     TrajectoryResult,
     chain_limits,
     plan_trajectory,
-    sample_times,
+    sample_grid,
     sampled_jerk,
     sampled_state,
     segment,
+    trajectory_result,
 )
 
 __all__ = [
@@ -166,31 +168,19 @@ def _timed_check(
     )
 
 
-def plan_nonstop_trajectory(
-    waypoints_rad: np.ndarray,
-    chain: Chain,
-    *,
-    dt_s: float = 0.1,
-    scales: tuple[float, ...] = SCALES,
-    straight_scales: tuple[float, ...] = STRAIGHT_SCALES,
-    clearance_margin_m: float = 0.0,
-) -> TrajectoryResult:
-    """The shortest certified non-stop trajectory through ``waypoints_rad`` (see module docstring).
+# a candidate ruckig could time: (duration s, its plan.json entry, V, trajs, segment durations)
+_Timed = tuple[float, dict[str, Any], np.ndarray, list[Trajectory], np.ndarray]
 
-    Returns a :class:`~smsrs_plan.planning.timing.trajectory.TrajectoryResult` with, besides its usual
-    fields, ``mode`` (``nonstop``, or ``rest-to-rest`` when no candidate was certified or there
-    are no interior waypoints), ``waypoint_velocities_rad_s`` (K+1, n), ``scale`` and
-    ``straight_segment`` (the winner's; None: no segment kept straight),
-    ``rest_to_rest_duration_s`` (the rest-to-rest trajectory through the same waypoints),
-    ``timed_check`` (the :class:`~smsrs_plan.planning.motion_check.MotionCheck` of the timed
-    motion; for rest-to-rest the motion is the polyline, certified by the caller) and
-    ``candidates`` (per candidate: scale, straight segment, duration, certified, why not).
-    ``scales`` / ``straight_scales``: the two families' scales (module docstring).
-    """
-    rest = plan_trajectory(waypoints_rad, chain, dt_s=dt_s)
-    W = rest.waypoints_rad
-    if len(W) < 3:
-        return rest
+
+def _timed_candidates(
+    W: np.ndarray,
+    rest: TrajectoryResult,
+    chain: Chain,
+    scales: tuple[float, ...],
+    straight_scales: tuple[float, ...],
+) -> tuple[list[_Timed], list[dict[str, Any]]]:
+    """Every candidate of the two families (module docstring) timed by ruckig through the
+    waypoints ``W``: those ruckig could time, and plan.json's record of each candidate."""
     durations_rest = np.asarray(rest.segment_durations_s)
     vmax = chain.velocity_max_rad_s
     tries: list[tuple[float, int | None, np.ndarray]] = [
@@ -201,8 +191,7 @@ def plan_nonstop_trajectory(
         for k in range(len(W) - 1)
         for scale in straight_scales
     ]
-    # (duration s, candidate entry, V, trajs, durations) of every candidate ruckig could time
-    timed: list[tuple[float, dict[str, Any], np.ndarray, list[Trajectory], np.ndarray]] = []
+    timed: list[_Timed] = []
     candidates: list[dict[str, Any]] = []  # plan.json's records, one per candidate
     for scale, straight, V in tries:
         trajs = nonstop_segments(
@@ -222,8 +211,14 @@ def plan_nonstop_trajectory(
         total = float(durations.sum())
         entry.update(duration_s=total, why="not checked: a shorter candidate is certified")
         timed.append((total, entry, V, trajs, durations))
-    best = None
-    # shortest first (stable: equal durations keep the order of ``tries``); the first certified wins
+    return timed, candidates
+
+
+def _first_certified(timed: list[_Timed], chain: Chain, dt_s: float, clearance_margin_m: float):
+    """The shortest candidate whose timed motion is certified and stays inside the joint
+    limits, ``(total, entry, V, trajs, durations, starts, check)``, or None; each checked
+    candidate's entry says why it was not taken."""
+    # shortest first (stable: equal durations keep the order of the tries); the first certified wins
     for total, entry, V, trajs, durations in sorted(timed, key=lambda c: c[0]):
         if not _within_position_limits(trajs, chain):
             entry["why"] = "leaves the joint limits"
@@ -233,41 +228,64 @@ def plan_nonstop_trajectory(
         entry["certified"] = check.success
         entry["why"] = check.message
         if check.success:
-            best = (total, entry, V, trajs, durations, starts, check)
-            break
+            return total, entry, V, trajs, durations, starts, check
+    return None
+
+
+def plan_nonstop_trajectory(
+    waypoints_rad: np.ndarray,
+    chain: Chain,
+    *,
+    dt_s: float = 0.1,
+    scales: tuple[float, ...] = SCALES,
+    straight_scales: tuple[float, ...] = STRAIGHT_SCALES,
+    clearance_margin_m: float = 0.0,
+    max_samples: int = bounds.MAX_SAMPLES,
+) -> TrajectoryResult:
+    """The shortest certified non-stop trajectory through ``waypoints_rad`` (see module docstring).
+
+    Returns a :class:`~smsrs_plan.planning.timing.trajectory.TrajectoryResult` with, besides its usual
+    fields, ``mode`` (``nonstop``, or ``rest-to-rest`` when no candidate was certified or there
+    are no interior waypoints), ``waypoint_velocities_rad_s`` (K+1, n), ``scale`` and
+    ``straight_segment`` (the winner's; None: no segment kept straight),
+    ``rest_to_rest_duration_s`` (the rest-to-rest trajectory through the same waypoints),
+    ``timed_check`` (the :class:`~smsrs_plan.planning.motion_check.MotionCheck` of the timed
+    motion; for rest-to-rest the motion is the polyline, certified by the caller) and
+    ``candidates`` (per candidate: scale, straight segment, duration, certified, why not).
+    ``scales`` / ``straight_scales``: the two families' scales (module docstring).
+    """
+    rest = plan_trajectory(waypoints_rad, chain, dt_s=dt_s, max_samples=max_samples)
+    W = rest.waypoints_rad
+    if len(W) < 3:
+        return rest
+    timed, candidates = _timed_candidates(W, rest, chain, scales, straight_scales)
+    best = _first_certified(timed, chain, dt_s, clearance_margin_m)
     if best is None:
         rest.update(candidates=candidates)
         return rest
     total, winner, V, trajs, durations, starts, check = best
     at = sampled_state(trajs, starts, durations)
     # the sample grid of plan_trajectory: period dt_s, the last sample at rest at or after the end
-    t = sample_times(total, dt_s)
+    t = sample_grid(total, dt_s, max_samples)
     Q, Vs, A = at(np.minimum(t, total))
     J = np.zeros_like(Q)
     J[t < total] = sampled_jerk(trajs, starts, t[t < total])
-    after = t >= total
-    Q[after], Vs[after], A[after] = W[-1], 0.0, 0.0
-    Q[0], Vs[0], A[0] = W[0], 0.0, 0.0
-    return TrajectoryResult(
+    return trajectory_result(
+        mode="nonstop",
         t_s=t,
-        q_rad=Q,
-        qd_rad_s=Vs,
-        qdd_rad_s2=A,
-        qddd_rad_s3=J,
+        states=(Q, Vs, A, J),
+        waypoints_rad=W,
+        dt_s=dt_s,
         duration_s=total,
         segment_durations_s=durations.tolist(),
         segment_start_s=starts.tolist(),
-        waypoints_rad=W,
-        dt_s=float(dt_s),
         independent_min_durations_s=[list(tr.independent_min_durations) for tr in trajs],
-        mode="nonstop",
+        rest_to_rest_duration_s=rest.duration_s,
+        message=f"{total:.2f} s, non-stop through {len(W) - 2} waypoint(s) (rest to rest: "
+        f"{rest.duration_s:.2f} s)",
         waypoint_velocities_rad_s=V,
         scale=float(winner["scale"]),
         straight_segment=winner["straight_segment"],
-        rest_to_rest_duration_s=rest.duration_s,
-        timed_check=check,
         candidates=candidates,
-        success=True,
-        message=f"{total:.2f} s, non-stop through {len(W) - 2} waypoint(s) (rest to rest: "
-        f"{rest.duration_s:.2f} s)",
+        timed_check=check,
     )
