@@ -22,6 +22,7 @@ from smsrs_plan.planning.output import viewer
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 import viewer_page  # noqa: E402 - the browser's set-up, shared with the benchmark
+from small_chain import WHEELS, small_chain_text, write_pair  # noqa: E402 - tests/planning
 
 PAGE_LIMIT_BYTES = 5_000_000  # issue 26: a 10 s plan's page at most 5 MB
 
@@ -165,7 +166,7 @@ def test_optional_band_and_wheels_go_into_the_data(folder):
     data = viewer.page_data(
         **_page_inputs(folder),
         attitude_band_deg=2.5,
-        wheels=viewer._wheels(_wheel_source(n=len(page_data(folder / "plan.html")["t_s"]))),
+        wheels=viewer._wheels(*_wheel_source(n=len(page_data(folder / "plan.html")["t_s"]))),
     )
     assert data["attitude"]["band_deg"] == 2.5
     w = data["wheels"]
@@ -173,14 +174,66 @@ def test_optional_band_and_wheels_go_into_the_data(folder):
     assert w["momentum_capacity_N_m_s"] == 12.0 and w["torque_capacity_N_m"] == 0.5
 
 
-def _wheel_source(n: int) -> dict:
+def _wheel_source(n: int) -> tuple:
     t = np.linspace(0, 1, n)[:, None]
-    return {
-        "wheel_momentum_N_m_s": np.sin(np.pi * t) * np.array([8.0, -3.0, 1.0]),
-        "wheel_torque_N_m": np.cos(np.pi * t) * np.array([0.4, -0.2, 0.1]),
-        "wheel_momentum_capacity_N_m_s": 12.0,
-        "wheel_torque_capacity_N_m": 0.5,
-    }
+    return (
+        np.sin(np.pi * t) * np.array([8.0, -3.0, 1.0]),
+        np.cos(np.pi * t) * np.array([0.4, -0.2, 0.1]),
+        {"momentum_max_N_m_s": 12.0, "torque_max_N_m": 0.5},
+    )
+
+
+@pytest.fixture(scope="module")
+def hold_folders(tmp_path_factory):
+    """The small uneven chain (tests/planning/small_chain.py) planned with --base-attitude hold
+    and a 0.5 deg band, without and with reaction wheels (0.5 N m s, 0.05 N m per axis)."""
+    where = tmp_path_factory.mktemp("hold-viewer")
+    out = {}
+    for name, text in (("band", small_chain_text()), ("wheels", small_chain_text(WHEELS))):
+        _, start, goal = write_pair(where, text, name)
+        out[name] = where / f"{name}-plan"
+        argv = ["plan", "--from", str(start), "--to", str(goal), "--base-attitude", "hold"]
+        argv += ["--attitude-band-deg", "0.5", "--out", str(out[name]), "--no-animation", "-q"]
+        assert cli.main(argv) == 0
+    return out
+
+
+def _view_again(folder: Path, tmp_path: Path) -> dict:
+    """The page `smsrs-plan view` writes from the folder's plan.json and trajectory.csv."""
+    copy = tmp_path / folder.name
+    copy.mkdir()
+    for name in ("plan.json", "trajectory.csv"):
+        (copy / name).write_bytes((folder / name).read_bytes())
+    assert cli.main(["view", str(copy), "--no-open"]) == 0
+    return page_data(copy / "plan.html")
+
+
+def test_a_hold_plans_page_carries_its_band(hold_folders, folder, tmp_path):
+    hold = json.loads((hold_folders["band"] / "plan.json").read_text())["free_floating"]["hold"]
+    assert hold["band_deg"] == pytest.approx(0.5)
+    for data in (page_data(hold_folders["band"] / "plan.html"),
+                 _view_again(hold_folders["band"], tmp_path)):  # fmt: skip
+        assert data["attitude"]["band_deg"] == pytest.approx(0.5)
+        assert data["wheels"] is None
+        assert 0.1 < max(data["attitude"]["excursion_deg"]) <= 0.5  # the base turns, within it
+    assert page_data(folder / "plan.html")["attitude"]["band_deg"] is None  # keep: no band
+
+
+def test_a_wheels_plans_page_carries_the_wheel_curves(hold_folders, folder, tmp_path):
+    doc = json.loads((hold_folders["wheels"] / "plan.json").read_text())
+    hold = doc["free_floating"]["hold"]
+    assert hold["held_by"] == "reaction wheels"
+    for data in (page_data(hold_folders["wheels"] / "plan.html"),
+                 _view_again(hold_folders["wheels"], tmp_path)):  # fmt: skip
+        w, idx = data["wheels"], data["sample_index"]
+        assert w["momentum_capacity_N_m_s"] == 0.5 and w["torque_capacity_N_m"] == [0.05] * 3
+        for key, planned in (("momentum_N_m_s", "wheel_momentum_N_m_s"),
+                             ("torque_N_m", "wheel_torque_N_m")):  # fmt: skip
+            want = np.asarray(hold[planned])[idx]
+            assert np.abs(want).max() > 1e-3  # the wheels do work
+            np.testing.assert_allclose(w[key], want, atol=1e-6, err_msg=key)
+        assert max(data["attitude"]["excursion_deg"]) < 1e-6  # they hold the base
+    assert page_data(folder / "plan.html")["wheels"] is None
 
 
 def _page_inputs(folder: Path) -> dict:
@@ -325,7 +378,7 @@ def test_browser_shows_the_band_and_the_wheels_when_the_plan_has_them(browser, f
     driver, _ = browser
     n = len(page_data(folder / "plan.html")["t_s"])
     data = viewer.page_data(
-        **_page_inputs(folder), attitude_band_deg=2.5, wheels=viewer._wheels(_wheel_source(n))
+        **_page_inputs(folder), attitude_band_deg=2.5, wheels=viewer._wheels(*_wheel_source(n))
     )
     page = folder.parent / "wheels.html"
     page.write_bytes(viewer.page_html(data))

@@ -106,32 +106,23 @@ def _clearances(chain: Chain, Q_rad: np.ndarray) -> dict[str, Any]:
     }
 
 
-def _optional(source: Any, *names: str) -> Any:
-    """The first of ``names`` that ``source`` (a Result, a dict or an object) holds, else None."""
-    for name in names:
-        value = source.get(name) if isinstance(source, dict) else getattr(source, name, None)
-        if value is not None:
-            return value
-    return None
-
-
-def _wheels(source: Any) -> dict[str, Any] | None:
-    """The reaction wheels' curves (base frame) and capacities when the plan has them (issue 24:
-    ``wheel_momentum_N_m_s`` and ``wheel_torque_N_m``, (N, 3) per sample), else None."""
-    h = _optional(source, "wheel_momentum_N_m_s")
-    if h is None:
-        return None
-    tau = _optional(source, "wheel_torque_N_m")
+def _wheels(h: Any, tau: Any, capacity: dict) -> dict[str, Any]:
+    """The reaction wheels' curves for the page: their momentum ``h`` (N m s) and torque ``tau``
+    (N m), (N, 3) per sample in Σ_b, and ``capacity`` as plan.json's
+    ``free_floating.hold.wheels`` says it (``momentum_max_N_m_s``, ``torque_max_N_m``: one
+    number, a bound of the norm, or one per base axis)."""
     return {
         "momentum_N_m_s": _rounded(h, 7),
-        "torque_N_m": None if tau is None else _rounded(tau, 7),
-        "momentum_capacity_N_m_s": _optional(
-            source, "wheel_momentum_capacity_N_m_s", "momentum_capacity_N_m_s"
-        ),
-        "torque_capacity_N_m": _optional(
-            source, "wheel_torque_capacity_N_m", "torque_capacity_N_m"
-        ),
+        "torque_N_m": _rounded(tau, 7),
+        "momentum_capacity_N_m_s": capacity.get("momentum_max_N_m_s"),
+        "torque_capacity_N_m": capacity.get("torque_max_N_m"),
     }
+
+
+def _hold_band_deg(hold: Any) -> float | None:
+    """The band of plan.json's ``free_floating.hold`` (deg), None when it holds none."""
+    band = hold.get("band_deg") if isinstance(hold, dict) else None
+    return float(band) if isinstance(band, (int, float)) and not isinstance(band, bool) else None
 
 
 def page_data(
@@ -232,7 +223,12 @@ def plan_page_data(res: PlanResult) -> dict[str, Any]:
     """The page's data of a plan just made (what ``smsrs-plan plan`` writes into plan.html)."""
     from .scenes import configuration_scene, trajectory_scene
 
-    tr, ff = res.trajectory, res.free_floating
+    tr, ff, mode = res.trajectory, res.free_floating, res.options.base_attitude
+    wheels = None
+    if ff.get("held"):  # reaction wheels hold the base (--base-attitude hold, attitude_control)
+        ctl = res.chain.attitude_control
+        assert ctl is not None  # a held base has wheels
+        wheels = _wheels(ff.wheel_momentum_N_m_s, ff.wheel_torque_N_m, ctl.document())
     config = configuration_scene(res)
     curves = trajectory_scene(res)
     return page_data(
@@ -256,8 +252,8 @@ def plan_page_data(res: PlanResult) -> dict[str, Any]:
         clearance_lower_bound_m=res.check.clearance_lower_bound_m,
         # keep: the goal attitude is the start's, the angle to it the turn itself
         to_goal_deg=None if res.options.base_attitude == "keep" else curves.to_goal_deg,
-        attitude_band_deg=_optional(res.options, "attitude_band_deg"),
-        wheels=_wheels(ff),
+        attitude_band_deg=math.degrees(res.options.attitude_band_rad) if mode == "hold" else None,
+        wheels=wheels,
     )
 
 
@@ -311,6 +307,11 @@ def folder_page_data(folder: Any, p_base_m: Any) -> dict[str, Any]:
     if ff.get("base_attitude") == "keep":  # as plan_page_data
         goal_R = None
     to_goal = None
+    hold, wheels = ff.get("hold") or {}, None
+    if folder.get("wheel_momentum_N_m_s") is not None:  # trajectory.csv's wheel columns
+        capacity = hold.get("wheels")
+        capacity = capacity if isinstance(capacity, dict) else {}
+        wheels = _wheels(folder.wheel_momentum_N_m_s, folder.wheel_torque_N_m, capacity)
     if goal_R is not None:
         G = np.asarray(goal_R, float)
         to_goal = np.array([rotation_angle_deg(G.T @ Rk) for Rk in R])
@@ -334,8 +335,8 @@ def folder_page_data(folder: Any, p_base_m: Any) -> dict[str, Any]:
         clearance_margin_m=float(doc.get("clearance_margin_m", 0.0)),
         clearance_lower_bound_m=doc.get("clearance_lower_bound_m"),
         to_goal_deg=to_goal,
-        attitude_band_deg=_optional(doc, "attitude_band_deg") or _optional(ff, "attitude_band_deg"),
-        wheels=_wheels(ff.get("wheels") or {}),
+        attitude_band_deg=_hold_band_deg(hold),
+        wheels=wheels,
     )
 
 
