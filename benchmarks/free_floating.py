@@ -472,6 +472,23 @@ def summary(rows: list[dict]) -> list[str]:
     return lines
 
 
+def run_jobs(jobs, rows, chain, wheel_chains, tmp: Path, args, turns, bands) -> None:
+    """Each job's row (free, keep, hold at the bands, the wheel chains), printed as it ends."""
+    for k, (label, start, goal, mode) in enumerate(jobs):
+        old = mode == "keep" and sum("old" in r for r in rows) < args.old_pairs
+        wheel_jobs = {
+            name: (load_chain(path), retarget(start, path, tmp, f"w{k}{i}s"),
+                   retarget(goal, path, tmp, f"w{k}{i}g"))
+            for i, (name, path) in enumerate(wheel_chains.items())
+        }  # fmt: skip
+        r = run_row(label, start, goal, chain, mode=mode, old=old, turns=turns, bands=bands,
+                    wheel_jobs=wheel_jobs, keep=not args.no_keep)  # fmt: skip
+        rows.append(r)
+        print(fmt_row(r), flush=True)
+        if r.get("hold") or r.get("wheels"):
+            print(fmt_hold(r), flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pairs", type=int, default=40)
@@ -545,19 +562,10 @@ def main() -> None:
             s = write_state(Path(tmp), f"ds{k}", q0, chain_ref)
             g = write_state(Path(tmp), f"dg{k}", q1, chain_ref)
             jobs.append((f"detour {k + 1}", s, g, "keep"))
-        for k, (label, start, goal, mode) in enumerate(jobs):
-            old = mode == "keep" and sum("old" in r for r in rows) < args.old_pairs
-            wheel_jobs = {
-                name: (load_chain(path), retarget(start, path, Path(tmp), f"w{k}{i}s"),
-                       retarget(goal, path, Path(tmp), f"w{k}{i}g"))
-                for i, (name, path) in enumerate(wheel_chains.items())
-            }  # fmt: skip
-            r = run_row(label, start, goal, chain, mode=mode, old=old, turns=turns, bands=bands,
-                        wheel_jobs=wheel_jobs, keep=not args.no_keep)  # fmt: skip
-            rows.append(r)
-            print(fmt_row(r), flush=True)
-            if r.get("hold") or r.get("wheels"):
-                print(fmt_hold(r), flush=True)
+        try:
+            run_jobs(jobs, rows, chain, wheel_chains, Path(tmp), args, turns, bands)
+        except KeyboardInterrupt:  # the rows so far are summarised (a stated subset)
+            print(f"interrupted after {len(rows)} of {len(jobs)} rows", flush=True)
     for line in summary(rows) + hold_summary(rows):
         print(line, flush=True)
     print(describe_machine(), flush=True)
