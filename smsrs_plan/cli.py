@@ -19,6 +19,7 @@ if __name__ == "__main__":  # python -m smsrs_plan.cli: the interrupt policy bef
 
 import argparse
 import contextlib
+import dataclasses
 import functools
 import io
 import json
@@ -46,7 +47,8 @@ EXIT_CODES = {
     "met, the answer is the best compromise; plan --strict: the same, and nothing is written; "
     "simulate: the physics engine's replay differs from the plan (base attitude by more than "
     f"{sim.ATTITUDE_TOL_DEG:g} deg, position {sim.POSITION_TOL_M * 1e3:g} mm, a joint "
-    f"{sim.TRACKING_TOL_DEG:g} deg)",
+    f"{sim.TRACKING_TOL_DEG:g} deg), or the base of a hold plan leaves the band by more than "
+    f"{sim.EXCURSION_TOL_DEG:g} deg",
     EXIT_INPUT: "bad input: one line names the file or option, the field and what is wrong",
     EXIT_NO_PLAN: "plan: no collision-free plan exists (nothing is written)",
     EXIT_OUTPUT: "an output cannot be written (one line: which path, why; nothing is written)",
@@ -253,21 +255,29 @@ def _short(text: str) -> str:
     return repr(text if len(text) <= 40 else text[:37] + "...")
 
 
-def _typed(whole: bool, check: Callable[[Any], Any], name: str):
-    """An argparse type: the text read as a whole number (``whole``) or a number, then checked
-    by ``check`` (a check of :mod:`~smsrs_plan.model.bounds` or of an option, whose messages
-    start with ``name``): one rule for the API and the command line."""
+def _typed(
+    whole: bool,
+    check: Callable[[Any], Any],
+    name: str,
+    scale: float = 1.0,
+    out_of: Callable[[str], str] | None = None,
+):
+    """An argparse type: the text read as a whole number (``whole``) or a number (times
+    ``scale``: a value in degrees for a field in radians), then checked by ``check`` (a check of
+    :mod:`~smsrs_plan.model.bounds` or of an option, whose messages start with ``name``; a
+    refusal says ``out_of(text)`` when given): one rule for the API and the command line."""
 
     def parse(text: str):
         try:
-            value = int(text) if whole else float(text)
+            value = int(text) if whole else float(text) * scale
         except ValueError:
             what = "a whole number" if whole else "a number"
             raise argparse.ArgumentTypeError(f"must be {what}, not {_short(text)}") from None
         try:
             return check(value)
         except (TypeError, ValueError) as err:
-            raise argparse.ArgumentTypeError(str(err).removeprefix(f"{name} ")) from None
+            message = out_of(text) if out_of else str(err).removeprefix(f"{name} ")
+            raise argparse.ArgumentTypeError(message) from None
 
     return parse
 
@@ -285,14 +295,27 @@ def _count(maximum: int):
     return _bounded(True, bounds.check_count, maximum=maximum)
 
 
-def _option_type(name: str):
-    """An argparse type for option ``name`` of PlanOptions: the text parsed as the option's kind,
-    then checked by the option's own check (one rule for the API and the command line)."""
+def _option_type(name: str, scale: float = 1.0):
+    """An argparse type for option ``name`` of PlanOptions: the text parsed as the option's kind
+    (times ``scale``: a value in degrees for a field in radians), then checked by the option's
+    own check (one rule for the API and the command line)."""
     from .planning.options import check_option, option_kind
 
-    return _typed(
-        option_kind(name) in ("seed", "count"), functools.partial(check_option, name), name
-    )
+    def out_of(text: str) -> str:  # the bounds in the command line's unit
+        low, high = _bound(name, "minimum", scale), _bound(name, "maximum", scale)
+        return f"must be within {low} .. {high}, not {text}"
+
+    whole = option_kind(name) in ("seed", "count")
+    check = functools.partial(check_option, name)
+    return _typed(whole, check, name, scale, out_of if scale != 1.0 else None)
+
+
+def _bound(name: str, which: str, scale: float) -> str:
+    """Option ``name``'s ``which`` bound (``minimum``/``maximum``) in the command line's unit."""
+    from .planning.options import PlanOptions
+
+    meta = {f.name: f.metadata for f in dataclasses.fields(PlanOptions)}[name]
+    return f"{meta[which] / scale:g}"
 
 
 def _add_plan_options(
@@ -323,15 +346,17 @@ def _add_plan_options(
             )  # fmt: skip
         else:
             metavar = {"real": "SECONDS" if name.endswith("_s") else "METRES"}.get(spec.kind or "")
+            if name.endswith("_rad"):
+                metavar = "DEGREES"
             parser.add_argument(
-                spec.flag, dest=name, type=_option_type(name), default=default, metavar=metavar,
-                help=text,
+                spec.flag, dest=name, type=_option_type(name, spec.scale), default=default,
+                metavar=metavar, help=text,
             )  # fmt: skip
 
 
 _IK_OPTIONS = ["method", "seed", "iterations", "time_budget_s", "clearance_margin_m"]
 _PLAN_OPTIONS = [*_IK_OPTIONS, "ik_select", "path_method", "trajectory", "dt_s", "base_attitude",
-                 "strict"]  # fmt: skip
+                 "attitude_band_rad", "strict"]  # fmt: skip
 
 
 def _plan_options(args: argparse.Namespace):
@@ -564,9 +589,11 @@ def _simulate_command(command: Callable[..., _Parser]) -> None:
         "plan's chain, a free base, zero gravity, no contacts, the joints driven along "
         "trajectory.csv by joint torques alone) and compare the base's final attitude and "
         "position with plan.json, its attitude with trajectory.csv's; report the joints' "
-        "tracking error and the momentum drift. Exit 1 when they differ by more than "
-        f"{sim.ATTITUDE_TOL_DEG:g} deg / {sim.POSITION_TOL_M * 1e3:g} mm (needs pip install "
-        "'smsrs-plan[sim]').",
+        "tracking error, the momentum drift and the base's largest angle from its start "
+        "attitude over every step of the replay. Exit 1 when they differ by more than "
+        f"{sim.ATTITUDE_TOL_DEG:g} deg / {sim.POSITION_TOL_M * 1e3:g} mm, or when the base of a "
+        f"hold plan leaves its band by more than {sim.EXCURSION_TOL_DEG:g} deg (needs pip "
+        "install 'smsrs-plan[sim]').",
     )
     simulate.add_argument(
         "plan_dir", metavar="PLAN_DIR", help="a folder written by smsrs-plan plan"

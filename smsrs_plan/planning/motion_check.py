@@ -60,6 +60,7 @@ __all__ = [
     "sampled_collision",
     "BatchClearance",
     "batch_clearance",
+    "bisect_bound",
 ]
 
 RESOLUTION_M = 1e-9  # an interval over which no clearance can change by more than this is settled
@@ -181,7 +182,7 @@ class _Bisection(Result):
 
 
 def _bisect(
-    clear: BatchClearance,
+    clear: Callable[[np.ndarray], np.ndarray],
     state_at: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray | None]],
     t: np.ndarray,
     drop: Callable[[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None], np.ndarray],
@@ -251,6 +252,24 @@ def _bisect(
     return _Bisection(
         status=status, lower=lower, times=seen_t, clearances=seen_c, n_checks=n_checks, at=at
     )
+
+
+def bisect_bound(
+    values_at: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    t: np.ndarray,
+    drop: Callable[[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None], np.ndarray],
+    *,
+    slack: Callable[[np.ndarray], np.ndarray],
+    resolution: float,
+    max_checks: float,
+) -> _Bisection:
+    """The bisection of :func:`_bisect` for a quantity other than a clearance (the base's room in
+    its attitude band, :mod:`smsrs_plan.planning.attitude.hold`): ``values_at(t)`` gives the
+    values (len(t), k) that must stay positive and the rates (len(t), m) ``drop`` bounds their
+    fall with; the same bound ``(c_a + c_b − drop)/2``, slack and stopping rules, ``resolution``
+    in the values' unit."""
+    return _bisect(lambda X: X, values_at, t, drop, margin=0.0, slack=slack,
+                   max_checks=max_checks, resolution_m=resolution)  # fmt: skip
 
 
 def certify_segment(

@@ -29,6 +29,7 @@ a goal that is met and the IK found only a compromise (exit 1).
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from dataclasses import dataclass
@@ -44,13 +45,16 @@ from ..model.fitness import Fitness, build_fitness
 from ..model.kinematics import kinematics, pair_clearances_m
 from ..model.result import Result
 from ..progress import progress
+from .attitude.hold import hold_attitude_path
 from .attitude.physics import (
     ATTITUDE_TOL_DEG,
+    WheelRows,
     free_floating_report,
     rotation_angle_deg,
     target_attitude,
 )
 from .attitude.smooth import smooth_attitude_path
+from .attitude.spline import straight_spline
 from .endpoints import Endpoint, Endpoints, resolve_endpoints
 from .motion_check import MotionCheck, check_segment, sampled_collision
 from .options import DEFAULT_CLEARANCE_MARGIN_M, PlanOptions, plan_options
@@ -262,7 +266,8 @@ def time_motion(chain: Chain, path: MotionPath, options: PlanOptions) -> TimedMo
 class FreeFloatingMotion:
     """The motion as executed with the base's: ``waypoints_rad``, ``trajectory``, ``check``,
     ``path_check`` (the free path's, or the base-attitude path's), ``report`` (the base's motion
-    in Σ_I), ``seconds`` (of the report) and ``attitude_seconds`` (of keep/target)."""
+    in Σ_I), ``seconds`` (of the report), ``attitude_seconds`` (of keep/target/hold) and
+    ``attitude_cpu_seconds`` (its processor time: what a loaded machine does not stretch)."""
 
     waypoints_rad: np.ndarray
     trajectory: TrajectoryResult
@@ -271,6 +276,7 @@ class FreeFloatingMotion:
     report: Result
     seconds: float
     attitude_seconds: float
+    attitude_cpu_seconds: float = 0.0
 
 
 def _start_pose(start: Endpoint) -> np.ndarray:
@@ -285,11 +291,13 @@ def free_floating_motion(
     options: PlanOptions,
 ) -> FreeFloatingMotion:
     """The base's motion along the timed motion; with ``base_attitude`` keep or target, the
-    smooth base-attitude path (:func:`~smsrs_plan.planning.attitude.smooth.smooth_attitude_path`, near
-    the free path: the straight segment or the detour) timed along itself
-    (:func:`~smsrs_plan.planning.timing.along_path.plan_along_path`), whose executed end attitude must be
-    within :data:`~smsrs_plan.planning.attitude.physics.ATTITUDE_TOL_DEG` of the goal
-    (PlanningError otherwise, its one line ending with the hint ``--base-attitude free``)."""
+    smooth base-attitude path (:func:`~smsrs_plan.planning.attitude.smooth.smooth_attitude_path`,
+    near the free path: the straight segment or the detour), with hold the path that keeps the
+    base within ``attitude_band_rad`` all along
+    (:func:`~smsrs_plan.planning.attitude.hold.hold_attitude_path`), timed along itself
+    (:func:`~smsrs_plan.planning.timing.along_path.plan_along_path`), whose executed end attitude
+    must be within :data:`~smsrs_plan.planning.attitude.physics.ATTITUDE_TOL_DEG` of the goal
+    (PlanningError otherwise, its one line ending with a hint)."""
     t0 = time.perf_counter()
     chain, mode = ends.chain, options.base_attitude
     T0 = _start_pose(ends.start)
@@ -302,37 +310,126 @@ def free_floating_motion(
                               report, time.perf_counter() - t0, 0.0)  # fmt: skip
     if mode == "free":
         return free
-    t_a = time.perf_counter()
-    if mode == "keep":
+    t_a, cpu_a = time.perf_counter(), time.process_time()
+    if mode in ("keep", "hold"):
         R_goal, matches = R0, "the base's attitude at the start"
         change = np.eye(3)  # keeping an attitude does not depend on where the base starts
     else:
         R_goal, matches = target_attitude(chain, ends.goal.case, conf.q_goal_rad)
         change = R0.T @ R_goal
-    margin = options.clearance_margin_m
-    hint = "; --base-attitude free plans without it"
-    with progress(f"base-attitude path ({mode})"):
-        ap = smooth_attitude_path(
-            chain, conf.q_start_rad, conf.q_goal_rad, attitude_change=change,
-            waypoints_rad=path.waypoints_rad, clearance_margin_m=margin,
-        )  # fmt: skip
-    if not ap.success:
-        raise PlanningError(f"--base-attitude {mode}: {ap.message}{hint}")
+    if mode == "hold" and chain.attitude_control is not None:
+        ap, hint = _wheel_candidates(chain, conf, path, options)
+    else:
+        ap, hint = _attitude_path(chain, conf, path, options, change)
     waypoints = path.waypoints_rad
     free_ref = {
         "duration_s": float(timed.trajectory.duration_s),
         "path_joint_motion_deg": float(np.degrees(np.abs(np.diff(waypoints, axis=0)).sum())),
         "base_attitude_change_deg": rotation_angle_deg(R0.T @ report.R_final),
         "goal_attitude_error_deg": rotation_angle_deg(R_goal.T @ report.R_final),
+        "largest_excursion_deg": float(report.poses.attitude_change_deg.max()),
     }
-    # the smooth path timed along itself: q(t) = path(s(t)) exactly, so the attitude is kept
-    traj = plan_along_path(ap.path, chain, dt_s=options.dt_s, clearance_margin_m=margin)
+    traj, report = _timed_along(chain, ap, options, R0, p0, R_goal, mode, hint)
+    report.update(R_start=R0, p_start_m=p0, R_goal=R_goal, goal_matches=matches,
+                  attitude_path=ap, free_reference=free_ref)  # fmt: skip
+    ends_only = np.vstack([conf.q_start_rad, conf.q_goal_rad])  # a smooth path has no corners
+    return FreeFloatingMotion(ends_only, traj, traj.timed_check, ap.check, report, free.seconds,
+                              time.perf_counter() - t_a, time.process_time() - cpu_a)  # fmt: skip
+
+
+def _attitude_path(chain: Chain, conf: Configurations, path: MotionPath, options: PlanOptions,
+                   change: np.ndarray) -> tuple[Result, str]:  # fmt: skip
+    """The smooth path of ``options.base_attitude`` (keep, target: the end attitude; hold: the
+    band all along) near the free path, and the hint a refusal ends with; PlanningError when
+    there is none."""
+    mode, margin = options.base_attitude, options.clearance_margin_m
+    ap: Result
+    with progress(f"base-attitude path ({mode})"):
+        if mode == "hold":
+            hint = (
+                "; a wider --attitude-band-deg, --base-attitude keep (the base ends where it "
+                "started) or reaction wheels in the chain file (attitude_control) plan it"
+            )
+            ap = hold_attitude_path(
+                chain, conf.q_start_rad, conf.q_goal_rad, band_rad=options.attitude_band_rad,
+                waypoints_rad=path.waypoints_rad, clearance_margin_m=margin,
+            )  # fmt: skip
+        else:
+            hint = "; --base-attitude free plans without it"
+            ap = smooth_attitude_path(
+                chain, conf.q_start_rad, conf.q_goal_rad, attitude_change=change,
+                waypoints_rad=path.waypoints_rad, clearance_margin_m=margin,
+            )  # fmt: skip
+    if not ap.success:
+        raise PlanningError(f"--base-attitude {mode}: {ap.message}{hint}")
+    return ap, hint
+
+
+WHEEL_BANDS = 2  # hold paths tried with reaction wheels: the band asked, then a fifth of it
+
+
+def _wheel_candidates(chain: Chain, conf: Configurations, path: MotionPath,
+                      options: PlanOptions) -> tuple[Result, str]:  # fmt: skip
+    """hold with reaction wheels: they hold the base exactly, so the path need only be as
+    reactionless as their capacity asks. The candidates, each timed along itself within the
+    wheels' momentum and torque (:class:`~smsrs_plan.planning.attitude.physics.WheelRows`): the
+    straight segment when it is certified, and the paths that hold the band by themselves, and
+    a fifth of it (their residual momentum and its rate are small, the smaller the band); the
+    shortest motion wins. Returns the winner (with its
+    ``trajectory``) and the refusal hint."""
+    hint = "; --base-attitude keep plans without holding the attitude on the way"
+    control, margin = chain.attitude_control, options.clearance_margin_m
+    candidates = []
+    if path.direct:
+        line = straight_spline(conf.q_start_rad, conf.q_goal_rad, 10)
+        candidates.append(Result(
+            success=True, path=line, check=path.check, band=None, attitude_error_deg=0.0,
+            iterations=0, timing_s={"total": 0.0}, kind="straight",
+            message="the straight segment, the wheels holding the base",
+        ))  # fmt: skip
+    band, start = options.attitude_band_rad, None
+    for _ in range(WHEEL_BANDS):  # the band, then a fifth of it: more reactionless, less torque
+        with progress(
+            f"base-attitude path (hold, reactionless within {math.degrees(band):.2g} deg)"
+        ):
+            hp = hold_attitude_path(
+                chain, conf.q_start_rad, conf.q_goal_rad, band_rad=band, start=start,
+                waypoints_rad=path.waypoints_rad, clearance_margin_m=margin,
+            )  # fmt: skip
+        if not hp.success:
+            break
+        hp.update(kind="reactionless", band_rad=band)
+        candidates.append(hp)
+        band, start = band / 5, hp.path.control_points_rad
+    if not candidates:
+        raise PlanningError(f"--base-attitude hold: {hp.message}{hint}")
+    with progress("timing within the reaction wheels' capacity"):
+        for c in candidates:
+            c["trajectory"] = plan_along_path(
+                c.path, chain, dt_s=options.dt_s, clearance_margin_m=margin,
+                extra=WheelRows(chain, control, c.path),
+            )  # fmt: skip
+    return min(candidates, key=lambda c: c.trajectory.duration_s), hint
+
+
+def _timed_along(chain: Chain, ap: Result, options: PlanOptions, R0, p0, R_goal, mode: str,
+                 hint: str) -> tuple[TrajectoryResult, Result]:  # fmt: skip
+    """The smooth path timed along itself (``q(t) = path(s(t))`` exactly, so the attitude is
+    the path's; with reaction wheels the candidate's own timing), certified, and the base's
+    motion along it (held by the wheels when the chain has them); PlanningError when the timed
+    motion is not certified, ends beyond the tolerance or asks more than the wheels give."""
+    margin = options.clearance_margin_m
+    wheels = mode == "hold" and chain.attitude_control is not None
+    traj = ap.trajectory if wheels else plan_along_path(ap.path, chain, dt_s=options.dt_s,
+                                                        clearance_margin_m=margin)  # fmt: skip
     if not traj.timed_check.success:
         raise PlanningError(
             f"--base-attitude {mode}: the timed motion along the smooth path is not certified "
             f"collision-free ({traj.timed_check.message}){hint}"
         )
-    report = free_floating_report(chain, traj, R0=R0, p0_m=p0)
+    report = free_floating_report(chain, traj, R0=R0, p0_m=p0, held=wheels)
+    if wheels:
+        _within_wheels(chain.attitude_control, report, hint)
     err = rotation_angle_deg(R_goal.T @ report.R_final)
     if err > ATTITUDE_TOL_DEG:
         raise PlanningError(
@@ -340,12 +437,21 @@ def free_floating_motion(
             f"attitude (tolerance {ATTITUDE_TOL_DEG:g} deg; the smooth path ends "
             f"{ap.attitude_error_deg:.2g} deg from it){hint}"
         )
-    report.update(R_start=R0, p_start_m=p0, R_goal=R_goal, goal_matches=matches,
-                  goal_attitude_error_deg=err, goal_tolerance_deg=ATTITUDE_TOL_DEG,
-                  attitude_path=ap, free_reference=free_ref)  # fmt: skip
-    ends_only = np.vstack([conf.q_start_rad, conf.q_goal_rad])  # a smooth path has no corners
-    return FreeFloatingMotion(ends_only, traj, traj.timed_check, ap.check, report, free.seconds,
-                              time.perf_counter() - t_a)  # fmt: skip
+    report.update(goal_attitude_error_deg=err, goal_tolerance_deg=ATTITUDE_TOL_DEG)
+    return traj, report
+
+
+def _within_wheels(control, report: Result, hint: str) -> None:
+    """The executed samples' wheel momentum and torque against the capacity (the timing keeps
+    it on a fine grid of the path; this checks the samples), with their largest shares."""
+    h_share = float(control.momentum_share(report.wheel_momentum_N_m_s).max())
+    tau_share = float(control.torque_share(report.wheel_torque_N_m).max())
+    report.update(wheel_momentum_share=h_share, wheel_torque_share=tau_share)
+    if max(h_share, tau_share) > 1.0 + 1e-3:
+        raise PlanningError(
+            f"--base-attitude hold: the reaction wheels would need {h_share:.3g} of their "
+            f"momentum and {tau_share:.3g} of their torque at the samples{hint}"
+        )
 
 
 # ---- the plan ---------------------------------------------------------------------------
@@ -429,6 +535,7 @@ def _plan_result(
             "path": path.seconds,
             "trajectory": timed.seconds + motion.seconds,
             "attitude": motion.attitude_seconds,
+            "attitude_cpu": motion.attitude_cpu_seconds,
             "total": total_s,
         },
     )

@@ -55,10 +55,11 @@ from ..model.files import (
 )
 from ..model.result import Result
 from ..model.rotations import rotation_angle_deg
-from . import ATTITUDE_TOL_DEG, POSITION_TOL_M, TRACKING_TOL_DEG
+from . import ATTITUDE_TOL_DEG, EXCURSION_TOL_DEG, POSITION_TOL_M, TRACKING_TOL_DEG
 
 __all__ = [
     "ATTITUDE_TOL_DEG",
+    "EXCURSION_TOL_DEG",
     "POSITION_TOL_M",
     "TRACKING_TOL_DEG",
     "MAX_STEP_S",
@@ -100,8 +101,9 @@ class PlanFolder(Result):
 
     ``path``, ``chain``, ``document`` (plan.json), ``dt_s``, ``t_s`` (K,), ``q_rad`` / ``qd_rad_s`` /
     ``qdd_rad_s2`` (K x n), ``q_goal_rad`` (n, plan.json's ``goal.q_deg``),
-    ``base_quaternion_wxyz`` (K x 4, Σ_b → Σ_I, from trajectory.csv), ``R_start`` / ``R_final``
-    (3 x 3) and ``p_start_m`` / ``p_final_m`` (3,): the base's inertial pose at the start and, as
+    ``base_quaternion_wxyz`` (K x 4, Σ_b → Σ_I, from trajectory.csv), ``wheel_momentum_N_m_s`` /
+    ``wheel_torque_N_m`` (K x 3, Σ_b) when reaction wheels hold the base (else None),
+    ``R_start`` / ``R_final`` (3 x 3) and ``p_start_m`` / ``p_final_m`` (3,): the base's inertial pose at the start and, as
     planned, at the end (plan.json's ``free_floating``)."""
 
 
@@ -159,22 +161,27 @@ def _same_mass_properties(path: Path, recorded: object, chain: Chain) -> None:
                 )
 
 
-def _csv_header(chain: Chain) -> list[str]:
+WHEEL_COLUMNS = tuple(f"wheel_{q}{a}_{u}" for q, u in (("h", "N_m_s"), ("tau", "N_m"))
+                      for a in "xyz")  # fmt: skip
+
+
+def _csv_header(chain: Chain, wheels: bool = False) -> list[str]:
     cols = ("q_deg", "qd_deg_s", "qdd_deg_s2", "qddd_deg_s3")
     return (
         ["t_s"]
         + [f"{j}_{c}" for j in chain.joint_names for c in cols]
         + ["base_qw", "base_qx", "base_qy", "base_qz"]
+        + (list(WHEEL_COLUMNS) if wheels else [])
     )
 
 
 CSV_CELL_MAX_BYTES = 25  # a value of trajectory.csv and its comma: repr(float) is at most 24
 
 
-def _csv_text(path: Path, chain: Chain, samples: int) -> tuple[list[str], str]:
+def _csv_text(path: Path, chain: Chain, samples: int, wheels: bool) -> tuple[list[str], str]:
     """trajectory.csv's header cells and body, read as every input is (files.read_bytes: a
     regular file, never past the size ``samples`` rows of the plan's columns can take)."""
-    want = _csv_header(chain)
+    want = _csv_header(chain, wheels)
     line = len(want) * CSV_CELL_MAX_BYTES + 1
     limit = len(",".join(want)) + 2 + samples * line
     if not os.path.lexists(path):
@@ -190,10 +197,12 @@ def _csv_text(path: Path, chain: Chain, samples: int) -> tuple[list[str], str]:
     return header.rstrip("\r").split(","), body
 
 
-def _read_trajectory(path: Path, chain: Chain, samples: int, dt_s: float) -> np.ndarray:
+def _read_trajectory(
+    path: Path, chain: Chain, samples: int, dt_s: float, wheels: bool = False
+) -> np.ndarray:
     """trajectory.csv as a (samples x columns) array, every column and value checked."""
-    header, body = _csv_text(path, chain, samples)
-    want = _csv_header(chain)
+    header, body = _csv_text(path, chain, samples, wheels)
+    want = _csv_header(chain, wheels)
     if header != want:
         bad = next((i for i, (a, b) in enumerate(zip(header, want)) if a != b), None)
         if bad is None:
@@ -227,11 +236,25 @@ def _read_trajectory(path: Path, chain: Chain, samples: int, dt_s: float) -> np.
         raise InputError(
             path, f"row {k + 2}, t_s", f"is {t[k]:g}, not k * dt_s = {grid[k]:g} s (dt_s {dt_s:g})"
         )
-    norms = np.linalg.norm(table[:, -4:], axis=1)
+    q_at = slice(1 + 4 * chain.n_joints, 5 + 4 * chain.n_joints)
+    norms = np.linalg.norm(table[:, q_at], axis=1)
     if np.abs(norms - 1).max() > 1e-6:
         k = int(np.argmax(np.abs(norms - 1)))
         raise InputError(path, f"row {k + 2}, base_qw..base_qz", "is not a unit quaternion")
     return table
+
+
+def _held_by_wheels(path: Path, ff_doc: dict, chain: Chain) -> bool:
+    """Whether the plan's base is held by reaction wheels (plan.json's free_floating.hold says
+    so, and trajectory.csv then has their columns); InputError when it says so of a chain
+    without them."""
+    hold = ff_doc.get("hold")
+    if not isinstance(hold, dict) or hold.get("held_by") != "reaction wheels":
+        return False
+    if chain.attitude_control is None:
+        raise InputError(path, "free_floating.hold.held_by", f"chain {chain.name} has no "
+                         "attitude_control (reaction wheels): the chain changed since the plan")  # fmt: skip
+    return True
 
 
 def read_plan_folder(plan_dir: str | os.PathLike) -> PlanFolder:
@@ -274,9 +297,11 @@ def read_plan_folder(plan_dir: str | os.PathLike) -> PlanFolder:
             raise ff.error(f"base_position_{when}_m", f"is more than {bounds.POSITION_MAX_M:g} m")
         poses[when] = (R, p)
     _same_mass_properties(path, ff_doc.get("mass_properties"), chain)
-    table = _read_trajectory(folder / "trajectory.csv", chain, samples, dt_s)
+    wheels = _held_by_wheels(path, ff_doc, chain)
+    table = _read_trajectory(folder / "trajectory.csv", chain, samples, dt_s, wheels)
     n = chain.n_joints
     per_joint = np.radians(table[:, 1 : 1 + 4 * n].reshape(samples, n, 4))
+    quat = table[:, 1 + 4 * n : 5 + 4 * n]
     return PlanFolder(
         path=folder,
         chain=chain,
@@ -286,7 +311,9 @@ def read_plan_folder(plan_dir: str | os.PathLike) -> PlanFolder:
         q_rad=per_joint[:, :, 0],
         qd_rad_s=per_joint[:, :, 1],
         qdd_rad_s2=per_joint[:, :, 2],
-        base_quaternion_wxyz=table[:, -4:] / np.linalg.norm(table[:, -4:], axis=1)[:, None],
+        base_quaternion_wxyz=quat / np.linalg.norm(quat, axis=1)[:, None],
+        wheel_momentum_N_m_s=table[:, 5 + 4 * n : 8 + 4 * n] if wheels else None,
+        wheel_torque_N_m=table[:, 8 + 4 * n :] if wheels else None,
         q_goal_rad=q_goal,
         R_start=poses["start"][0],
         p_start_m=poses["start"][1],
@@ -333,13 +360,42 @@ class QuinticReference:
 # --- the MuJoCo model --------------------------------------------------------------------------
 
 
-def mujoco_model(chain: Chain, *, step_s: float = MAX_STEP_S):
+WHEEL_INERTIA_KG_M2 = 0.01  # each rotor's, about every axis (isotropic: its frame does not matter)
+WHEEL_MASS_KG = 0.1
+
+
+def _add_wheels(mj, spec, chain: Chain) -> None:
+    """Three rotors in the base (hinges about its x, y and z axes through its centre of mass,
+    one motor each); the base link gives them their mass and inertia, so the rigid satellite is
+    the planner's (with the rotors at rest relative to the base)."""
+    base = next(m for m in chain.modules if m.side == "base")
+    body = spec.body(base.name)
+    com = np.asarray(base.com_offset_m, float)
+    for axis, name in enumerate("xyz"):
+        w = body.add_body(name=f"wheel_{name}", pos=com.tolist())
+        w.mass = WHEEL_MASS_KG
+        w.inertia = [WHEEL_INERTIA_KG_M2] * 3
+        w.explicitinertial = True
+        w.add_joint(name=f"wheel_{name}_spin", type=mj.mjtJoint.mjJNT_HINGE,
+                    axis=np.eye(3)[axis].tolist())  # fmt: skip
+        spec.add_actuator(name=f"wheel_{name}_motor", target=f"wheel_{name}_spin",
+                          trntype=mj.mjtTrn.mjTRN_JOINT)  # fmt: skip
+    rest = np.asarray(base.inertia_kg_m2, float) - 3 * WHEEL_INERTIA_KG_M2 * np.eye(3)
+    body.mass = float(base.mass_kg) - 3 * WHEEL_MASS_KG
+    body.ipos = com.tolist()
+    body.fullinertia = [rest[0, 0], rest[1, 1], rest[2, 2], rest[0, 1], rest[0, 2], rest[1, 2]]
+    body.explicitinertial = True
+
+
+def mujoco_model(chain: Chain, *, step_s: float = MAX_STEP_S, wheels: bool = False):
     """``(model, base_qpos, base_dofs, joint_qpos, joint_dofs)``: the chain's MuJoCo model, built from the
     exported URDF with a free joint on the base, zero gravity, no contacts or constraints, RK4
     with ``step_s``, and one motor per revolute joint (actuator i drives ``chain.joint_names[i]``).
     ``base_qpos``: the free joint's 7 position indices (position, then quaternion w x y z);
     ``base_dofs``: its 6 velocity indices (linear in Σ_I, angular in Σ_b); ``joint_qpos`` /
-    ``joint_dofs``: the joints' position and velocity indices, in joint-vector order."""
+    ``joint_dofs``: the joints' position and velocity indices, in joint-vector order. ``wheels``:
+    with three reaction-wheel rotors in the base (:func:`_add_wheels`; their motors follow the
+    joints' among the actuators, their dofs the joints')."""
     mj = _mujoco()
     spec = mj.MjSpec.from_string(urdf_text(chain))
     base = next(m for m in chain.modules if m.side == "base")
@@ -358,6 +414,8 @@ def mujoco_model(chain: Chain, *, step_s: float = MAX_STEP_S):
     )
     for name in chain.joint_names:
         spec.add_actuator(name=f"{name}_motor", target=name, trntype=mj.mjtTrn.mjTRN_JOINT)
+    if wheels:
+        _add_wheels(mj, spec, chain)
     model = spec.compile()
     for what in ("dof_damping", "dof_armature", "dof_frictionloss", "jnt_stiffness"):
         if np.any(getattr(model, what)):
@@ -370,6 +428,51 @@ def mujoco_model(chain: Chain, *, step_s: float = MAX_STEP_S):
     joint_qpos = np.array([model.joint(j).qposadr[0] for j in chain.joint_names])
     joint_dofs = np.array([model.joint(j).dofadr[0] for j in chain.joint_names])
     return model, base_qpos, base_dofs, joint_qpos, joint_dofs
+
+
+class _HermiteRate:
+    """``τ(t)``: the derivative of the cubic Hermite curve through the samples' values ``h`` and
+    rates ``τ`` (the wheels' momentum and the torque that makes it), so that ∫τ is the
+    momentum planned; clamped outside the samples."""
+
+    def __init__(self, t_s: np.ndarray, h: np.ndarray, tau: np.ndarray):
+        self.t, self.h, self.tau = [float(v) for v in t_s], np.asarray(h), np.asarray(tau)
+
+    def __call__(self, t: float) -> np.ndarray:
+        if len(self.t) < 2:
+            return self.tau[0]
+        k = min(max(bisect.bisect_right(self.t, t) - 1, 0), len(self.t) - 2)
+        dt = self.t[k + 1] - self.t[k]
+        x = min(max((t - self.t[k]) / dt, 0.0), 1.0)
+        d00, d01 = 6 * x * x - 6 * x, 6 * x - 6 * x * x
+        d10, d11 = 3 * x * x - 4 * x + 1, 3 * x * x - 2 * x
+        h, tau = self.h, self.tau
+        return (d00 * h[k] + d01 * h[k + 1]) / dt + d10 * tau[k] + d11 * tau[k + 1]
+
+
+def _wheel_report(chain: Chain, plan: PlanFolder, h_sim: np.ndarray) -> dict:
+    """The rotors' momentum in the replay against the plan's and the wheels' capacity."""
+    ctl = chain.attitude_control
+    assert ctl is not None  # read_plan_folder refuses wheels of a chain without them
+    return {
+        "momentum_peak_N_m_s": float(np.linalg.norm(h_sim, axis=1).max()),
+        "momentum_share": float(ctl.momentum_share(h_sim).max()),
+        "torque_share": float(ctl.torque_share(plan.wheel_torque_N_m).max()),
+        "momentum_error_max_N_m_s": float(np.abs(h_sim - plan.wheel_momentum_N_m_s).max()),
+        "rotors": f"3 in the base, {WHEEL_INERTIA_KG_M2:g} kg m^2, driven by the planned torques",
+    }
+
+
+def _band_deg(plan: PlanFolder) -> float | None:
+    """The band a hold plan keeps (plan.json's ``free_floating.hold.band_deg``), None for
+    another plan; InputError for a band that is not a positive number."""
+    hold = plan.document["free_floating"].get("hold")
+    if hold is None:
+        return None
+    if not isinstance(hold, dict):
+        raise InputError(plan.path / "plan.json", "free_floating.hold", "must be a table")
+    f = Fields(plan.path / "plan.json", hold, "free_floating.hold")
+    return f.number("band_deg", minimum=0.0, maximum=180.0, unit="deg")
 
 
 def _quat_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -399,11 +502,16 @@ class _Replay:
 
     def __init__(self, mj, plan: PlanFolder, step_s: float):
         self.mj, self.plan = mj, plan
-        self.model, self.bq, self.b, self.jq, jv = mujoco_model(plan.chain, step_s=step_s)
-        model = self.model
-        if not (
-            np.array_equal(self.b, np.arange(6)) and np.array_equal(jv, np.arange(6, model.nv))
-        ):
+        self.wheels = plan.get("wheel_torque_N_m") is not None
+        self.model, self.bq, self.b, self.jq, jv = mujoco_model(
+            plan.chain, step_s=step_s, wheels=self.wheels
+        )
+        model, n = self.model, plan.chain.n_joints
+        self.jv, self.wv = jv, np.arange(6 + n, model.nv)  # the rotors' dofs (none without)
+        self.free = np.r_[np.arange(6), self.wv]  # the accelerations forces decide: base, rotors
+        if self.wheels:
+            self.tau_ref = _HermiteRate(plan.t_s, plan.wheel_momentum_N_m_s, plan.wheel_torque_N_m)
+        if not (np.array_equal(self.b, np.arange(6)) and np.array_equal(jv, np.arange(6, 6 + n))):
             raise RuntimeError(
                 "the MuJoCo model's degrees of freedom are not the free joint's, then the joints'"
             )
@@ -425,8 +533,10 @@ class _Replay:
         data.qvel[jv] = plan.qd_rad_s[0]
         mj.mj_forward(model, data)
         mj.mj_fullM(model, data, self.M)
-        self.M_views = (self.M[:6, :6], self.M[:6, 6:], self.M[6:, :6], self.M[6:, 6:])
-        data.qvel[:6] = np.linalg.solve(self.M_views[0], -self.M_views[1] @ data.qvel[6:])
+        J = slice(6, 6 + n)
+        self.M_views = (self.M[:6, :6], self.M[:6, J], self.M[J, :6], self.M[J, J])
+        data.qvel[:6] = np.linalg.solve(self.M_views[0], -self.M_views[1] @ data.qvel[jv])
+        self.q_start = data.qpos[self.bq[3:]].copy()
 
     def control(self, m, d) -> None:
         """MuJoCo's control callback: the joints' acceleration asked for, then the base's with
@@ -434,16 +544,29 @@ class _Replay:
         try:
             kp, kd = TRACKING_RATE_RAD_S**2, 2 * TRACKING_RATE_RAD_S
             q_ref, v_ref, a_ref = self.ref(d.time)
-            a = a_ref + kd * (v_ref - d.qvel[6:]) + kp * (q_ref - d.qpos[self.jq])
+            a = a_ref + kd * (v_ref - d.qvel[self.jv]) + kp * (q_ref - d.qpos[self.jq])
             self.mj.mj_fullM(m, d, self.M)
             Mbb, Mbj, Mjb, Mjj = self.M_views
             c = d.qfrc_bias
+            if self.wheels:  # the rotors' motors give the planned torques; base and rotors follow
+                self._wheels_control(d, a)
+                return
             self.chol[:] = Mbb
             self.mj.mju_cholFactor(self.chol, 0.0)
             self.mj.mju_cholSolve(self.a_b, self.chol, -(c[:6] + Mbj @ a))
             d.ctrl[:] = Mjb @ self.a_b + Mjj @ a + c[6:]
         except BaseException as err:
             self.raised.append(err)
+
+    def _wheels_control(self, d, a: np.ndarray) -> None:
+        """The motors' torques with the rotors driven by the planned torques: the base's and the
+        rotors' accelerations from their rows with zero force on the free joint."""
+        M, c, free, n = self.M, d.qfrc_bias, self.free, self.plan.chain.n_joints
+        tau_w = self.tau_ref(d.time)
+        rhs = np.r_[np.zeros(6), tau_w] - c[free] - M[free, 6 : 6 + n] @ a
+        a_f = np.linalg.solve(M[np.ix_(free, free)], rhs)
+        d.ctrl[:n] = M[6 : 6 + n, free] @ a_f + self.M_views[3] @ a + c[6 : 6 + n]
+        d.ctrl[n:] = tau_w
 
     def run(self, n_sub: int) -> dict[str, np.ndarray]:
         """Step through the plan's samples (``n_sub`` RK4 steps each); what is measured at each."""
@@ -452,12 +575,17 @@ class _Replay:
         out = {key: np.empty((K, width)) for key, width in (("q", n), ("quat", 4), ("p", 3))}
         out |= {key: np.zeros(K) for key in ("P", "L", "torque", "base_force")}
         out["com"] = np.empty((K, 3))
+        out["h_wheels"] = np.zeros((K, 3))  # the rotors' momentum about their axes
+        out["excursion"] = np.zeros(1)  # the base's largest angle from its start, every step
+        quat = self.bq[3:]
         previous = mj.get_mjcb_control()
         mj.set_mjcb_control(self.control)
         try:
             for k in range(K):
                 for _ in range(n_sub if k else 0):
                     mj.mj_step(model, data)
+                    angle = _quat_angle_deg(self.q_start[None], data.qpos[None, quat])[0]
+                    out["excursion"][0] = max(out["excursion"][0], angle)
                 mj.mj_forward(model, data)  # mj_step leaves the quantities of the state before
                 if self.raised:
                     raise self.raised[0]
@@ -476,7 +604,9 @@ class _Replay:
         out["P"][k] = np.linalg.norm(data.subtree_linvel[root]) * model.body_subtreemass[root]
         out["L"][k] = np.linalg.norm(data.subtree_angmom[root])
         out["com"][k] = data.subtree_com[root]
-        out["torque"][k] = np.abs(data.actuator_force).max()
+        out["torque"][k] = np.abs(data.actuator_force[: self.plan.chain.n_joints]).max()
+        if self.wheels:
+            out["h_wheels"][k] = WHEEL_INERTIA_KG_M2 * (data.qvel[3:6] + data.qvel[self.wv])
         out["base_force"][k] = (
             np.abs(data.qfrc_actuator[b]).max() + np.abs(data.qfrc_applied).max()
         ) + np.abs(data.xfrc_applied).max()
@@ -537,6 +667,23 @@ def _report(
 ) -> SimulationReport:
     failures = _failures(plan, e)
     ff = plan.document["free_floating"]
+    band, excursion = _band_deg(plan), float(out["excursion"][0])
+    wheels = (
+        _wheel_report(plan.chain, plan, out["h_wheels"])
+        if plan.wheel_torque_N_m is not None
+        else None
+    )
+    if wheels is not None and wheels["momentum_share"] > 1 + 1e-3:
+        failures.append(
+            f"the reaction wheels carry up to {wheels['momentum_share']:.3g} of their "
+            "momentum capacity (the chain file's attitude_control)"
+        )
+    if band is not None and not excursion <= band + EXCURSION_TOL_DEG:
+        failures.append(
+            f"the base turns up to {excursion:.3g} deg from its start attitude, beyond the "
+            f"{band:g} deg band the plan holds (plan.json's free_floating.hold.band_deg; "
+            f"tolerance {EXCURSION_TOL_DEG:g} deg)"
+        )
     com = out["com"]
     kp, kd = TRACKING_RATE_RAD_S**2, 2 * TRACKING_RATE_RAD_S
     return SimulationReport(
@@ -553,6 +700,8 @@ def _report(
         joint_tracking_error_max_deg=float(e["tracking"].max()),
         joint_error_final_deg=e["final_error"],
         base_attitude_change_deg=rotation_angle_deg(plan.R_start.T @ e["R_end"]),
+        base_largest_excursion_deg=excursion,
+        band_deg=band,
         planned_base_attitude_change_deg=rotation_angle_deg(plan.R_start.T @ plan.R_final),
         base_position_change_m=float(np.linalg.norm(out["p"][-1] - out["p"][0])),
         momentum={
@@ -563,7 +712,9 @@ def _report(
             "external_force_max": float(out["base_force"].max()),
         },
         peak_joint_torque_N_m=float(out["torque"].max()),
+        wheels=wheels,
         tolerances={
+            "excursion_beyond_band_deg": EXCURSION_TOL_DEG,
             "attitude_deg": ATTITUDE_TOL_DEG,
             "position_m": POSITION_TOL_M,
             "joint_tracking_deg": TRACKING_TOL_DEG,
@@ -613,6 +764,9 @@ def describe_simulation(rep: SimulationReport) -> str:
         f"(turn {rep.base_attitude_change_deg:.4f} deg, planned "
         f"{rep.planned_base_attitude_change_deg:.4f}), at most "
         f"{rep.base_attitude_error_max_deg:.3g} deg along the samples",
+        f"  base attitude from its start: at most {rep.base_largest_excursion_deg:.3g} deg over "
+        f"every step of the replay"
+        + (f" (the plan holds it within {rep.band_deg:g} deg)" if rep.band_deg is not None else ""),
         f"  base position: final {rep.base_position_error_final_m * 1e3:.3g} mm from the plan "
         f"(moves {rep.base_position_change_m * 1e3:.1f} mm)",
         f"  joints: tracking error at most {rep.joint_tracking_error_max_deg:.3g} deg, final "
@@ -622,6 +776,13 @@ def describe_simulation(rep: SimulationReport) -> str:
         f"{m['angular_max_N_m_s']:.3g} N m s; centre of mass drifts "
         f"{m['com_drift_m'] * 1e3:.3g} mm",
     ]
+    if rep.get("wheels"):
+        w = rep.wheels
+        lines.append(
+            f"  reaction wheels: momentum up to {w['momentum_peak_N_m_s']:.3g} N m s "
+            f"({w['momentum_share']:.0%} of their capacity; the plan's to "
+            f"{w['momentum_error_max_N_m_s']:.2g} N m s), torque {w['torque_share']:.0%} of theirs"
+        )
     tol = rep.tolerances
     if rep.success:
         lines.append(

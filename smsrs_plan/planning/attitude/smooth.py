@@ -61,7 +61,7 @@ class AttitudePathResult(Result):
     """
 
 
-def _independent_end(chain, path) -> np.ndarray:
+def independent_end(chain, path) -> np.ndarray:
     """The end attitude (relative to the start) along ``path`` by the project's own integrator
     (:func:`~smsrs_plan.planning.attitude.physics.base_poses`: midpoint exponential steps on the
     cubic Hermite curves through 513 samples and their derivatives, 4 steps each)."""
@@ -136,7 +136,7 @@ class _Attempt:
         self.measure()
 
 
-def _base_spline(chain, q0, q1, waypoints_rad, n_control: int) -> SplinePath:
+def base_spline(chain, q0, q1, waypoints_rad, n_control: int) -> SplinePath:
     """The straight segment, or the fit to a detour's waypoints (``4·segments + 6`` points)."""
     if waypoints_rad is None or len(waypoints_rad) <= 2:
         return straight_spline(q0, q1, n_control)
@@ -200,7 +200,7 @@ def _attempt(
     """One homotopy of :func:`smooth_attitude_path` (its first asked turn ``turn_deg``).
 
     Settings (:class:`_Settings`): ``tol_deg`` (the end attitude the solver's fine integration
-    must meet; the independent one, :func:`_independent_end`, within ``independent_tol_deg``);
+    must meet; the independent one, :func:`independent_end`, within ``independent_tol_deg``);
     ``n_control`` control points of a straight base path (a detour's fit has
     ``4·segments + 6``); ``n_steps`` Magnus steps (refined up to 4x when the fine integration
     disagrees); ``n_clear`` clearance samples, which must keep margin + ``clearance_buffer_m``,
@@ -215,14 +215,14 @@ def _attempt(
     q0, q1 = np.asarray(q_start_rad, float), np.asarray(q_goal_rad, float)
     G = np.asarray(attitude_change, float)
     margin = float(clearance_margin_m)
-    base = _base_spline(chain, q0, q1, waypoints_rad, cfg.n_control)
+    base = base_spline(chain, q0, q1, waypoints_rad, cfg.n_control)
     res = _solve(chain, base, G, cfg, margin, deadline, None)
     if not res.success and res.status != "time":
         # the homotopy from the base path did not get there (on small chains the base path may
         # not turn the base about every axis to first order: a joint moving alone, a symmetric
         # configuration): start from paths that loop in two joints instead, on a base path
         # with more control points (room for the loops)
-        wide = _base_spline(chain, q0, q1, waypoints_rad, max(cfg.n_control, _LOOP_CONTROL))
+        wide = base_spline(chain, q0, q1, waypoints_rad, max(cfg.n_control, _LOOP_CONTROL))
         tries = _loop_starts(_problem(chain, wide, G, cfg, margin), _LOOP_TRIES)
         tried = 0
         for x0 in tries:
@@ -306,7 +306,7 @@ def _result(a: _Attempt, cfg: _Settings, seconds: float) -> AttitudePathResult:
     assert path is not None
     err_independent = math.nan
     if check is not None and check.success:  # integrated again by another method
-        err_independent = rotation_angle_deg(a.goal.T @ _independent_end(chain, path))
+        err_independent = rotation_angle_deg(a.goal.T @ independent_end(chain, path))
     lo, hi = path.range_rad()
     within = bool(np.all(lo >= chain.q_min_rad) and np.all(hi <= chain.q_max_rad))
     ok = bool(

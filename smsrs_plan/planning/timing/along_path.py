@@ -86,6 +86,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 from ruckig import Trajectory
@@ -639,6 +640,7 @@ def plan_along_path(
     levels: tuple[float, ...] = LEVELS,
     check: bool = True,
     max_samples: int = bounds.MAX_SAMPLES,
+    extra: SpeedRows | None = None,
 ) -> TrajectoryResult:
     """Time ``path`` (a :class:`~smsrs_plan.planning.timing.joint_path.JointPath`) along itself, from
     rest at ``path.q_start_rad`` to rest at ``path.q_goal_rad``, within the chain's per-joint
@@ -676,17 +678,21 @@ def plan_along_path(
       the ``timing`` (bounds, profile, samples) and of the ``timed_check``
 
     ``method``, ``pieces``, ``horizon``, ``levels``: how the profile is made (module docstring;
-    more pieces and levels give a few percent shorter motions for a few times the cost). The result
+    more pieces and levels give a few percent shorter motions for a few times the cost).
+    ``extra``: limits of other quantities that move with the path (:class:`SpeedRows`, e.g. the
+    momentum and torque of reaction wheels that hold the base), kept as the joints' are. The result
     depends on its arguments only (no random choice). A trajectory that would need more than
     ``max_samples`` samples raises InputError (source ``--dt``).
     """
     q0, q1 = _checked_arguments(path, chain, dt_s, method, pieces, horizon, levels)
     t_start = time.perf_counter()
-    lim = _limits(chain)
+    lim = _limits(chain) if extra is None else _with_extra_limits(_limits(chain), extra)
+    names = chain.joint_names + (extra.names if extra is not None else ())
     straight = plan_trajectory(np.vstack([q0, q1]), chain, dt_s=dt_s, max_samples=max_samples)
     b, cuts, boxes, used, note = _profile(
-        path, chain, lim, method=method, pieces=int(pieces), horizon=int(horizon), levels=levels
-    )
+        path, chain, lim, method=method, pieces=int(pieces), horizon=int(horizon), levels=levels,
+        extra=extra,
+    )  # fmt: skip
     prof = SProfile(cuts)
     t = sample_grid(prof.duration_s, dt_s, max_samples)
     s_at = prof(t)  # s, ṡ, s̈, s⃛ at the samples
@@ -700,9 +706,8 @@ def plan_along_path(
         )
     t_end = time.perf_counter()
     timing = {"total": t_end - t_start, "timing": t_timed - t_start, "timed_check": t_end - t_timed}
-    return _result(
-        path, chain, prof, samples, (b, cuts, boxes, used, note), straight, timed, timing
-    )
+    made = (b, cuts, boxes, used, note)
+    return _result(path, chain, prof, samples, made, straight, timed, timing, (lim, names))
 
 
 def _checked_arguments(path, chain, dt_s, method, pieces, horizon, levels):
@@ -724,11 +729,20 @@ def _checked_arguments(path, chain, dt_s, method, pieces, horizon, levels):
 
 
 def _profile(
-    path: JointPath, chain: Chain, lim, *, method: str, pieces: int, horizon: int, levels
+    path: JointPath,
+    chain: Chain,
+    lim,
+    *,
+    method: str,
+    pieces: int,
+    horizon: int,
+    levels,
+    extra: SpeedRows | None = None,
 ) -> tuple[PathBounds, list[Cut], list[tuple[float, float, float]], str, str]:
     """The profile of s by ``method`` (module docstring): the path's bounds on the pieces, the
     cuts and the box of each, the method that made it (``"global"`` when ``"pieces"`` found
-    none) and why it fell back."""
+    none) and why it fell back. ``extra``'s rows (:class:`SpeedRows`) join the joints' bounds
+    (``lim`` already holds their limits)."""
     note = ""
     boxes: list[tuple[float, float, float]] = []
     cuts: list[Cut] = []
@@ -736,9 +750,10 @@ def _profile(
         return path_bounds(path, np.array([0.0, 1.0])), cuts, boxes, method, note
     used = method
     sampled = _Sampled(path, np.linspace(0.0, 1.0, _GRID + 1))
+    grid_rows = None if extra is None else extra.magnitudes(sampled.s)
     if method == "pieces":
         edges = sampled.edges_for(chain, pieces)
-        b = sampled.bounds(edges)
+        b = _with_extra_bounds(sampled.bounds(edges), sampled.s, grid_rows)
         try:
             win = _Windows(b, lim, tuple(float(mu) for mu in levels), NU)
             cuts, boxes = _pieces_profile(edges, win, horizon=horizon)
@@ -746,7 +761,7 @@ def _profile(
             interrupts.check()  # an interrupt is not a reason to fall back
             used, note = "global", f"pieces: {err}"
     if used == "global":
-        b = sampled.bounds(np.array([0.0, 1.0]))
+        b = _with_extra_bounds(sampled.bounds(np.array([0.0, 1.0])), sampled.s, grid_rows)
         cuts, boxes = _global_profile(b, lim)
     return b, cuts, boxes, used, note
 
@@ -760,12 +775,15 @@ def _result(
     straight: TrajectoryResult,
     timed: MotionCheck | None,
     timing: dict[str, float],
+    binding: tuple,
 ) -> TrajectoryResult:
     """The TrajectoryResult of :func:`plan_along_path`: ``samples`` the sample times, the
-    profile there and the joints' (q, q̇, q̈, q⃛), ``made`` what :func:`_profile` returned."""
+    profile there and the joints' (q, q̇, q̈, q⃛), ``made`` what :func:`_profile` returned,
+    ``binding`` the limits and the names of the rows (the joints' and the extra rows')."""
     T = prof.duration_s
     t, (s, sd, sdd, sddd), states = samples
     b, cuts, boxes, used, note = made
+    lim, names = binding
     q0, q1 = np.asarray(path.q_start_rad, float), np.asarray(path.q_goal_rad, float)
     return trajectory_result(
         mode="along-path",
@@ -788,13 +806,59 @@ def _result(
         sdd_1_s2=sdd,
         sddd_1_s3=sddd,
         s_profile=prof,
-        pieces=_binding(b, _limits(chain), prof, boxes, chain.joint_names) if cuts else [],
+        pieces=_binding(b, lim, prof, boxes, names) if cuts else [],
         path_bounds=b,
         within_joint_limits=bool(
             np.all(b.q_min_rad >= chain.q_min_rad) and np.all(b.q_max_rad <= chain.q_max_rad)
         ),
         timing_s=timing,
     )
+
+
+class SpeedRows(Protocol):
+    """Quantities beyond the joints that move with the path: a value ``y(s)·ṡ`` (like a joint's
+    rate) bounded by ``velocity``, and its rate ``y'(s)·ṡ² + y(s)·s̈`` (like an acceleration) by
+    ``acceleration`` (each (k,), positive): the momentum and torque of reaction wheels that hold
+    the base (``y = −H(q) q'``). ``magnitudes(s)`` gives ``|y|`` and ``|y'|`` (each
+    (len(s), k)) at an array of s; ``names`` (k,) name the rows (in ``pieces[].binding_joint``)."""
+
+    names: tuple[str, ...]
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+    def magnitudes(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+EXTRA_MARGIN = 1.02  # extra rows are bounded by their largest value on the fine grid, times this
+
+
+def _with_extra_limits(lim, extra: SpeedRows):
+    v, a, j = lim
+    k = len(extra.names)
+    return (
+        np.r_[v, np.asarray(extra.velocity, float) * LIMIT_FRACTION],
+        np.r_[a, np.asarray(extra.acceleration, float) * LIMIT_FRACTION],
+        np.r_[j, np.full(k, _HUGE)],  # no jerk limit
+    )
+
+
+def _with_extra_bounds(b: PathBounds, s: np.ndarray, rows) -> PathBounds:
+    """``b`` with the extra rows' bounds appended as joints: per piece the largest of their
+    magnitudes at the grid points it holds, times :data:`EXTRA_MARGIN` (sampled on the fine
+    grid, not certified as the joints' are), and no third derivative."""
+    if rows is None:
+        return b
+    Y, Yd = rows
+    start = np.searchsorted(s, b.edges_s[:-1])
+    per = [np.maximum.reduceat(np.maximum(X[:-1], X[1:]), start, axis=0) * EXTRA_MARGIN
+           for X in (Y, Yd)]  # fmt: skip
+    out = PathBounds(**b)
+    out.update(
+        d1_rad=np.hstack([b.d1_rad, per[0]]),
+        d2_rad=np.hstack([b.d2_rad, per[1]]),
+        d3_rad=np.hstack([b.d3_rad, np.zeros_like(per[0])]),
+    )
+    return out
 
 
 def joint_state(path: JointPath, s, sd, sdd, sddd):
