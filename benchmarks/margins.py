@@ -2,11 +2,11 @@
 
 Rows, planned one after the other in one process (`smsrs_plan.plan`, seed 0, defaults otherwise):
 
-- the paper's cases: `current -> case1..3` at every --margins-mm, base attitude free, keep and
-  target (the IK goal of a case whose task brings two modules together keeps the margin by
+- the paper's cases: `current -> case1..3` at every --margins-mm, base attitude free, keep,
+  target and hold (the IK goal of a case whose task brings two modules together keeps the margin by
   1 µm: the motion ends at a grazing contact the certified check must settle);
 - detour pairs: the seeded random colliding pairs of `benchmarks/detours.py` (states keeping
-  --pair-gap-mm, their straight segment colliding) at every --pair-margins-mm, free and keep;
+  --pair-gap-mm, their straight segment colliding) at every --pair-margins-mm, free, keep and hold;
 - tight detour pairs: the pairs of states keeping at least 5 mm, each at the margin
   "its closer end's clearance − 1 µm" (an end as close to the margin as an IK goal), free.
 
@@ -41,8 +41,8 @@ from smsrs_plan.model.kinematics import kinematics, pair_clearances_m  # noqa: E
 from smsrs_plan.planning.result import PlanningError  # noqa: E402
 
 CASES = ("case1", "case2", "case3")
-MODES = ("free", "keep", "target")
-PAIR_MODES = ("free", "keep")
+MODES = ("free", "keep", "target", "hold")
+PAIR_MODES = ("free", "keep", "hold")
 TIGHT_GAP_M = 1e-6  # a tight pair's closer end keeps the margin by this (as an IK goal does)
 
 

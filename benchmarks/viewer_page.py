@@ -3,11 +3,12 @@
     .venv/bin/python benchmarks/viewer_page.py [--rounds 5] [--out docs/results/viewer_page.txt]
         [--screenshot docs/results/viewer_current_to_case1.png]
 
-Three plans, each made once in this process: current -> case1 (the default options, the base's
-attitude kept), the first colliding pair of ``benchmarks/detours.colliding_pairs`` (seed 0, a
-detour) and a pair of random states on the 25-module chain of ``benchmarks/scale.py`` (seed 0,
-every module pair at least 50 mm apart), these two with ``base_attitude="free"`` as those
-benchmarks plan them (keep's smooth path has a time limit, which a loaded machine can reach). Per plan: the samples, the page's size (bytes), and the median over
+Three plans, each made once in this process: current -> case1 (the default options: the base's
+attitude held within its band), the first colliding pair of ``benchmarks/detours.colliding_pairs``
+(seed 0, a detour) and a pair of random states on the 25-module chain of ``benchmarks/scale.py``
+(seed 0, every module pair at least 50 mm apart), these two with ``base_attitude="free"`` as
+those benchmarks plan them (the attitude modes' smooth path has a time limit, which a loaded
+machine can reach). Per plan: the samples, the page's size (bytes), and the median over
 ``--rounds`` of the time to make it (``viewer.plan_page``: the page's data from the PlanResult,
 then the HTML); the time the plan command waits for it is less, since the drawers draw the
 pictures meanwhile (benchmarks/plan_time.py measures the whole command).

@@ -185,13 +185,13 @@ class PlanOptions:
         maximum=bounds.DT_MAX_S,
     )
     base_attitude: str = _option(
-        "keep",
-        "keep (default): choose a smooth path, timed without stopping, along which the base ends "
-        "at its start attitude; target: at the inertial attitude the goal case implies (both "
-        "within 0.01 deg, else exit 3); hold: the base stays within --attitude-band-deg of its "
-        "start attitude all along and ends on it (with reaction wheels in the chain file, "
-        "attitude_control, they hold it exactly); free: the base turns as the joints move, and "
-        "plan reports where it ends in the inertial frame",
+        "hold",
+        "hold (default): choose a smooth path, timed without stopping, along which the base stays "
+        "within --attitude-band-deg of its start attitude at every instant and ends on it (with "
+        "reaction wheels in the chain file, attitude_control, they hold it exactly); keep: the "
+        "base only ends at its start attitude (it turns on the way); target: at the inertial "
+        "attitude the goal case implies (each within 0.01 deg, else exit 3); free: the base "
+        "turns as the joints move, and plan reports where it ends in the inertial frame",
         flag="--base-attitude",
         choices=BASE_ATTITUDE_MODES,
     )

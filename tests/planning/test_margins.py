@@ -115,6 +115,8 @@ def test_an_end_within_the_resolution_of_the_margin_is_a_contact(chain):
         ("case3", 0.05, "target"),
         ("case1", 0.05, "keep"),
         ("case2", 0.02, "free"),
+        ("case3", 0.02, "hold"),  # the default mode
+        ("case1", 0.05, "hold"),
     ],
 )
 def test_paper_cases_plan_at_the_margin(case, margin_m, mode):

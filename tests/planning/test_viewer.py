@@ -186,13 +186,16 @@ def _wheel_source(n: int) -> tuple:
 @pytest.fixture(scope="module")
 def hold_folders(tmp_path_factory):
     """The small uneven chain (tests/planning/small_chain.py) planned with --base-attitude hold
-    and a 0.5 deg band, without and with reaction wheels (0.5 N m s, 0.05 N m per axis)."""
+    and a 0.5 deg band, without and with reaction wheels (0.5 N m s, 0.05 N m per axis), and
+    with keep."""
     where = tmp_path_factory.mktemp("hold-viewer")
     out = {}
-    for name, text in (("band", small_chain_text()), ("wheels", small_chain_text(WHEELS))):
+    for name, text, mode in (("band", small_chain_text(), "hold"),
+                             ("wheels", small_chain_text(WHEELS), "hold"),
+                             ("keep", small_chain_text(), "keep")):  # fmt: skip
         _, start, goal = write_pair(where, text, name)
         out[name] = where / f"{name}-plan"
-        argv = ["plan", "--from", str(start), "--to", str(goal), "--base-attitude", "hold"]
+        argv = ["plan", "--from", str(start), "--to", str(goal), "--base-attitude", mode]
         argv += ["--attitude-band-deg", "0.5", "--out", str(out[name]), "--no-animation", "-q"]
         assert cli.main(argv) == 0
     return out
@@ -216,7 +219,9 @@ def test_a_hold_plans_page_carries_its_band(hold_folders, folder, tmp_path):
         assert data["attitude"]["band_deg"] == pytest.approx(0.5)
         assert data["wheels"] is None
         assert 0.1 < max(data["attitude"]["excursion_deg"]) <= 0.5  # the base turns, within it
-    assert page_data(folder / "plan.html")["attitude"]["band_deg"] is None  # keep: no band
+    keep = page_data(hold_folders["keep"] / "plan.html")
+    assert keep["attitude"]["band_deg"] is None and keep["wheels"] is None  # keep: no band
+    assert page_data(folder / "plan.html")["attitude"]["band_deg"] == pytest.approx(1.0)  # default
 
 
 def test_a_wheels_plans_page_carries_the_wheel_curves(hold_folders, folder, tmp_path):
