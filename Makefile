@@ -31,8 +31,9 @@ lint: $(LINT)
 plan: $(STAMP)
 	$(BIN)/smsrs-plan plan --from current --to case1
 
+# every core, one test file per worker (a file's fixtures are made once)
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/ik_cases.py
