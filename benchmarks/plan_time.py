@@ -116,6 +116,11 @@ PATCH = {
     "smsrs_plan.planning.output.files": patch_outputs,
     "smsrs_plan.planning.output.figures": patch_figures,
     "smsrs_plan.planning.output.film": patch_animation,
+    # the flat planning/ of the trees before issue 23's rooms (e.g. 33d74ad)
+    "smsrs_plan.planning.render": patch_render,
+    "smsrs_plan.planning.outputs": patch_outputs,
+    "smsrs_plan.planning.figures": patch_figures,
+    "smsrs_plan.planning.animation": patch_animation,
 }
 
 class Hook(importlib.abc.MetaPathFinder):
