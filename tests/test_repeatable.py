@@ -42,8 +42,9 @@ def _plans(n, cache, env_base):
 def test_plans_repeat_bit_for_bit_in_a_process_and_across_processes(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
     cold = _plans(3, tmp_path / "cache", env)  # an empty compile cache: what compiles, compiles
-    warm = _plans(1, tmp_path / "cache", env)  # the same cache, now filled
-    first, *others = cold["q_rad"]
-    for other in others:  # the first plan of the process is the next ones' (was 2.7e-9 rad off)
-        assert np.abs(np.array(first) - np.array(other)).max() == 0.0
+    warm = _plans(2, tmp_path / "cache", env)  # the same cache, now filled
+    for runs in (cold, warm):  # the first plan of a process is the next ones' (was 2.7e-9 rad
+        first, *others = runs["q_rad"]  # off with keep, 8.9e-6 rad with hold and a warm cache)
+        for other in others:
+            assert np.abs(np.array(first) - np.array(other)).max() == 0.0
     assert len(set(cold["digests"] + warm["digests"])) == 1

@@ -25,8 +25,8 @@ import math
 import time
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
+from ...blas import one_blas_thread
 from ...model.chain import Chain
 from ...model.dynamics import momentum_maps, momentum_rate_bounds, rate_bound_geometry
 from ...model.result import Result
@@ -184,7 +184,7 @@ def hold_attitude_path(
     t0 = time.perf_counter()
     deadline = t0 + float(time_limit_s)
     q0, q1 = np.asarray(q_start_rad, float), np.asarray(q_goal_rad, float)
-    with threadpool_limits(1, user_api="blas"):  # small matrices: threads only contend
+    with one_blas_thread(load=("scipy.linalg",)):  # bit for bit (and threads only contend)
         pb = HoldProblem(
             chain, base_spline(chain, q0, q1, waypoints_rad, n_control), band_rad=band_rad,
             compiled=compiled, n_steps=n_steps, n_clear=n_clear, margin_m=clearance_margin_m,
