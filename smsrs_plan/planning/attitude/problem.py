@@ -235,16 +235,14 @@ class Iterate:
     r_norm: float  # |r|, rad
 
 
-class AttitudeProblem:
-    """The deformation of ``base_path``'s interior control points (the decision ``x``) along
-    which the base turns by ``attitude_change`` (``G``: the end attitude in the start attitude's
-    frame), see the module docstring; ``n_steps`` Magnus steps, ``n_clear`` clearance samples,
-    ``n_time`` samples and ``p_norm`` of the time surrogate, margin, buffer and band (m) and
-    ``max_rows`` of the clearance rows."""
+class SplineDecision:
+    """What keep's and hold's problems share: the interior control points of ``base_path`` as
+    the decision ``x`` (the ends stay), their box (the joint limits), the Magnus grid of
+    ``n_steps`` steps, the time surrogate (:class:`TimeSurrogate`) and its damping metric ``W``
+    (:func:`damping_metric`), and the clearance rows (:class:`ClearanceRows`)."""
 
-    def __init__(self, chain: Chain, base_path: SplinePath, attitude_change, *, compiled, n_steps,
-                 n_clear, n_time, p_norm, margin_m, buffer_m, band_m, max_rows,
-                 jerk_term=True):  # fmt: skip
+    def __init__(self, chain: Chain, base_path: SplinePath, *, compiled, n_steps, n_clear, n_time,
+                 p_norm, margin_m, buffer_m, band_m, max_rows, jerk_term):  # fmt: skip
         self.chain = chain
         self.model = attitude_model(chain, compiled)
         self.n = chain.n_joints
@@ -254,7 +252,6 @@ class AttitudeProblem:
         self.m = self.var.size
         self.grid = MagnusGrid(len(P0), deg, n_steps)
         knots = self.grid.knots
-        self.G = np.asarray(attitude_change, float)
         self.objective = TimeSurrogate(chain, knots, deg, P0, self.var, n_time=n_time,
                                        p_norm=p_norm, jerk_term=jerk_term)  # fmt: skip
         self.W = damping_metric(chain, knots, deg, P0, self.var, self.objective.T0)
@@ -273,6 +270,22 @@ class AttitudeProblem:
 
     def path(self, x: np.ndarray) -> SplinePath:
         return SplinePath(self.full(x), self.degree)
+
+
+class AttitudeProblem(SplineDecision):
+    """The deformation of ``base_path``'s interior control points (the decision ``x``) along
+    which the base turns by ``attitude_change`` (``G``: the end attitude in the start attitude's
+    frame), see the module docstring; ``n_steps`` Magnus steps, ``n_clear`` clearance samples,
+    ``n_time`` samples and ``p_norm`` of the time surrogate, margin, buffer and band (m) and
+    ``max_rows`` of the clearance rows."""
+
+    def __init__(self, chain: Chain, base_path: SplinePath, attitude_change, *, compiled, n_steps,
+                 n_clear, n_time, p_norm, margin_m, buffer_m, band_m, max_rows,
+                 jerk_term=True):  # fmt: skip
+        super().__init__(chain, base_path, compiled=compiled, n_steps=n_steps, n_clear=n_clear,
+                         n_time=n_time, p_norm=p_norm, margin_m=margin_m, buffer_m=buffer_m,
+                         band_m=band_m, max_rows=max_rows, jerk_term=jerk_term)  # fmt: skip
+        self.G = np.asarray(attitude_change, float)
 
     def evaluate(self, x: np.ndarray) -> Iterate:
         """Everything at x, with derivatives."""
@@ -319,7 +332,7 @@ class HoldIterate:
     Ju: np.ndarray = field(default_factory=_unset)
 
 
-class HoldProblem:
+class HoldProblem(SplineDecision):
     """The deformation of ``base_path``'s interior control points (the decision ``x``) along
     which the base stays within ``band_rad`` of its start attitude after every one of the
     ``n_steps`` Magnus steps and ends on it (``end_goal``, the identity but for defect
@@ -330,37 +343,13 @@ class HoldProblem:
 
     def __init__(self, chain: Chain, base_path: SplinePath, *, band_rad, compiled, n_steps,
                  n_clear, margin_m, buffer_m, band_m, max_rows, n_time=64, p_norm=8):  # fmt: skip
-        self.chain = chain
-        self.model = attitude_model(chain, compiled)
-        self.n = chain.n_joints
-        self.degree = deg = base_path.degree
-        self.P0 = P0 = base_path.control_points_rad
-        self.var = np.arange(1, len(P0) - 1)
-        self.m = self.var.size
-        self.grid = MagnusGrid(len(P0), deg, n_steps)
-        knots = self.grid.knots
+        super().__init__(chain, base_path, compiled=compiled, n_steps=n_steps, n_clear=n_clear,
+                         n_time=n_time, p_norm=p_norm, margin_m=margin_m, buffer_m=buffer_m,
+                         band_m=band_m, max_rows=max_rows, jerk_term=True)  # fmt: skip
         self.band = float(band_rad)
         self.end_goal = np.eye(3)
-        self.objective = TimeSurrogate(chain, knots, deg, P0, self.var, n_time=n_time,
-                                       p_norm=p_norm, jerk_term=True)  # fmt: skip
-        W = damping_metric(chain, knots, deg, P0, self.var, self.objective.T0)
-        self.W = W / np.max(np.diag(W))
-        self.x_base = P0[self.var].ravel().copy()
-        self.lo = np.tile(chain.q_min_rad, self.m)
-        self.hi = np.tile(chain.q_max_rad, self.m)
-        self.clearance = ClearanceRows(knots, deg, self.var, n_clear=n_clear,
-                                       n_pairs=self.model.n_pairs, margin_m=margin_m,
-                                       buffer_m=buffer_m, band_m=band_m, max_rows=max_rows)  # fmt: skip
+        self.W = self.W / np.max(np.diag(self.W))
         self.evaluations = 0
-
-    def full(self, x: np.ndarray) -> np.ndarray:
-        """All control points (M + 1, n) of the decision x."""
-        P = self.P0.copy()
-        P[self.var] = x.reshape(self.m, self.n)
-        return P
-
-    def path(self, x: np.ndarray) -> SplinePath:
-        return SplinePath(self.full(x), self.degree)
 
     def _free(self, J: np.ndarray) -> np.ndarray:
         """Derivatives (K, 3, M+1, n) with respect to the decision's rows only (K, 3, m·n)."""
