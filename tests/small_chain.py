@@ -1,5 +1,6 @@
 """The small uneven chain of the hold tests (three modules, six joints), with or without reaction
-wheels, and its start and goal states (tests/planning is on sys.path: pytest's rootdir rule)."""
+wheels, and its start and goal states; tests/planning and tests/sim share it (tests/ is on
+sys.path: its conftest.py's folder)."""
 
 ROW = (
     "alpha_deg = 90.0\na_m = 0.0\nd_m = {d}\ntheta_offset_deg = 90.0\nq_min_deg = -90.0\n"

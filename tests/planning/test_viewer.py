@@ -22,7 +22,7 @@ from smsrs_plan.planning.output import viewer
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 import viewer_page  # noqa: E402 - the browser's set-up, shared with the benchmark
-from small_chain import WHEELS, small_chain_text, write_pair  # noqa: E402 - tests/planning
+from small_chain import WHEELS, small_chain_text, write_pair  # noqa: E402 - tests/
 
 PAGE_LIMIT_BYTES = 5_000_000  # issue 26: a 10 s plan's page at most 5 MB
 

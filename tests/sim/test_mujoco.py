@@ -19,39 +19,12 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
+from small_chain import WHEELS, small_chain_text  # tests/: the small uneven chain
+
 from smsrs_plan import cli, load_chain, load_state, plan
 from smsrs_plan.planning.output.files import plan_document, trajectory_csv
 from smsrs_plan.sim import ATTITUDE_TOL_DEG
 from smsrs_plan.sim.mujoco import simulate_plan
-
-ROW = (
-    "alpha_deg = 90.0\na_m = 0.0\nd_m = {d}\ntheta_offset_deg = 90.0\nq_min_deg = -90.0\n"
-    "q_max_deg = 90.0\nvelocity_max_deg_s = 10.0\nacceleration_max_deg_s2 = 5.0\n"
-    "jerk_max_deg_s3 = 10.0\n"
-)
-FIXED = "fixed = true\nalpha_deg = 180.0\na_m = 0.0\nd_m = 0.0\ntheta_deg = 0.0\n"
-UNEVEN = (
-    "mass_kg = 35.0\ninertia_kg_m2 = [[0.9, 0.05, -0.02], [0.05, 0.7, 0.03], [-0.02, 0.03, 0.5]]\n"
-    "com_offset_m = [0.03, -0.02, 0.04]\n"
-)
-
-
-def _small_chain(folder):
-    """base, a1 (35 kg, full inertia, COM 5.4 cm off) and b1 (20 kg): three joints a side."""
-    text = 'name = "small_uneven"\n\n'
-    for name, side, link, extra in (
-        ("base", "base", 0, ""),
-        ("a1", "a", 3, UNEVEN),
-        ("b1", "b", 4, ""),
-    ):
-        text += f'[[modules]]\nname = "{name}"\nside = "{side}"\nlink = {link}\n'
-        text += f"radius_m = 0.3464101615137755\n{extra}\n"
-    for d in (0.0, 0.0, 0.8):
-        text += "[[side_a]]\n" + ROW.format(d=d) + "\n"
-    text += "[[side_b]]\n" + FIXED + "\n"
-    for d in (0.0, 0.0, 0.8):
-        text += "[[side_b]]\n" + ROW.format(d=d) + "\n"
-    (folder / "small.toml").write_text(text)
 
 
 def _state(path, chain_ref, q_deg):
@@ -81,7 +54,7 @@ def free_plan(tmp_path_factory):
 def keep_plan(tmp_path_factory):
     """The small uneven chain, --base-attitude keep: the free motion would turn the base 6 deg."""
     folder = tmp_path_factory.mktemp("keep")
-    _small_chain(folder)
+    (folder / "small.toml").write_text(small_chain_text())
     start = _state(folder / "start.toml", "small.toml", [0] * 6)
     goal = _state(folder / "goal.toml", "small.toml", [15, -10, 5, 5, 10, 0])
     return _write_plan_folder(plan(start, goal, base_attitude="keep"), folder / "plan")
@@ -181,17 +154,13 @@ def test_a_plan_that_does_not_move_agrees(tmp_path, capsys):
     assert "agrees with the plan" in capsys.readouterr().out
 
 
-WHEELS = "[attitude_control]\nmomentum_max_N_m_s = 0.5\ntorque_max_N_m = [0.05, 0.05, 0.05]\n\n"
-
-
 @pytest.fixture(scope="module")
 def hold_plans(tmp_path_factory):
     """The small uneven chain, --base-attitude hold (band 1 deg), without and with reaction
     wheels (0.5 N m s, 0.05 N m per axis): the free motion would turn the base 6 deg."""
     folder = tmp_path_factory.mktemp("hold")
-    _small_chain(folder)
-    text = (folder / "small.toml").read_text()
-    (folder / "wheels.toml").write_text(text.replace("[[modules]]", WHEELS + "[[modules]]", 1))
+    (folder / "small.toml").write_text(small_chain_text())
+    (folder / "wheels.toml").write_text(small_chain_text(WHEELS))
     out = {}
     for name in ("small", "wheels"):
         start = _state(folder / f"{name}_start.toml", f"{name}.toml", [0] * 6)
