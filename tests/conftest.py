@@ -1,12 +1,21 @@
 """Fixtures shared by every test folder (tests/<subpackage>/ mirrors smsrs_plan/<subpackage>/)."""
 
 import os
+import signal
 import subprocess
 import sys
 import warnings
 
 import numpy as np
 import pytest
+
+# The interrupt tests send SIGINT to the programs they start and expect Ctrl-C's behaviour. A shell
+# without job control (a script, `make test &`, nohup) starts its background commands with SIGINT
+# ignored, and an ignored signal stays ignored across exec: every program the tests started would
+# ignore the interrupt (found when .ci/run ran in the background). A handler of our own is reset to
+# the default at exec, so the programs started here get Ctrl-C as a terminal gives it.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session", autouse=True)
