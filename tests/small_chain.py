@@ -1,6 +1,7 @@
-"""The small uneven chain of the hold tests (three modules, six joints), with or without reaction
-wheels, and its start and goal states; tests/planning and tests/sim share it (tests/ is on
-sys.path: its conftest.py's folder)."""
+"""The small chains of the attitude tests: the uneven one (three modules, six joints), with or
+without reaction wheels, and its start and goal states; the one-joint chain whose base's turn is a
+function of its joint. tests/planning and tests/sim share them (tests/ is on sys.path: its
+conftest.py's folder)."""
 
 ROW = (
     "alpha_deg = 90.0\na_m = 0.0\nd_m = {d}\ntheta_offset_deg = 90.0\nq_min_deg = -90.0\n"
@@ -43,3 +44,22 @@ def write_pair(folder, chain_text: str, name: str = "small"):
     start.write_text(f'chain = "{name}.toml"\nq_deg = {[0.0] * 6}\n')
     goal.write_text(f'chain = "{name}.toml"\nq_deg = {GOAL_DEG}\n')
     return folder / f"{name}.toml", start, goal
+
+
+def write_one_joint_pair(folder):
+    """A chain of one joint (base, a1, b1 on a fixed row) and states at 0 and 40 deg: the base's
+    attitude is a function of that joint, so no path between them holds or keeps it. Returns the
+    start and goal files."""
+    row = (
+        "alpha_deg = 0.0\na_m = 0.0\nd_m = 0.8\ntheta_offset_deg = 90.0\nq_min_deg = -90.0\n"
+        "q_max_deg = 90.0\nvelocity_max_deg_s = 10.0\nacceleration_max_deg_s2 = 5.0\n"
+        "jerk_max_deg_s3 = 10.0\n"
+    )
+    module = '[[modules]]\nname = "{}"\nside = "{}"\nlink = {}\nradius_m = 0.3464\n\n'
+    text = 'name = "one"\n\n' + module.format("base", "base", 0) + module.format("a1", "a", 1)
+    text += module.format("b1", "b", 1) + "[[side_a]]\n" + row + "\n[[side_b]]\n"
+    text += "fixed = true\nalpha_deg = 180.0\na_m = 0.0\nd_m = 0.8\ntheta_deg = 0.0\n"
+    (folder / "one.toml").write_text(text)
+    for name, q in (("start", 0.0), ("goal", 40.0)):
+        (folder / f"{name}.toml").write_text(f'chain = "one.toml"\nq_deg = [{q}]\n')
+    return folder / "start.toml", folder / "goal.toml"

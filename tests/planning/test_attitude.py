@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from small_chain import write_one_joint_pair
 
 from smsrs_plan import load_chain
 from smsrs_plan.model.kinematics import kinematics, pair_clearances_m
@@ -219,20 +220,9 @@ def test_keep_that_cannot_be_met_says_why_in_one_line(tmp_path):
     with the residual and the hint."""
     from smsrs_plan.planning.pipeline import PlanningError
 
-    row = (
-        "alpha_deg = 0.0\na_m = 0.0\nd_m = 0.8\ntheta_offset_deg = 90.0\nq_min_deg = -90.0\n"
-        "q_max_deg = 90.0\nvelocity_max_deg_s = 10.0\nacceleration_max_deg_s2 = 5.0\n"
-        "jerk_max_deg_s3 = 10.0\n"
-    )
-    module = '[[modules]]\nname = "{}"\nside = "{}"\nlink = {}\nradius_m = 0.3464\n\n'
-    text = 'name = "one"\n\n' + module.format("base", "base", 0) + module.format("a1", "a", 1)
-    text += module.format("b1", "b", 1) + "[[side_a]]\n" + row + "\n[[side_b]]\n"
-    text += "fixed = true\nalpha_deg = 180.0\na_m = 0.0\nd_m = 0.8\ntheta_deg = 0.0\n"
-    (tmp_path / "one.toml").write_text(text)
-    for name, q in (("start", 0.0), ("goal", 40.0)):
-        (tmp_path / f"{name}.toml").write_text(f'chain = "one.toml"\nq_deg = [{q}]\n')
+    start, goal = write_one_joint_pair(tmp_path)
     with pytest.raises(PlanningError) as err:
-        plan(tmp_path / "start.toml", tmp_path / "goal.toml", base_attitude="keep")
+        plan(start, goal, base_attitude="keep")
     message = str(err.value)
     assert "\n" not in message and "deg short of the goal attitude" in message
     assert message.endswith("--base-attitude free plans without it")

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 import pytest
-from small_chain import GOAL_DEG, WHEELS, small_chain_text, write_pair
+from small_chain import GOAL_DEG, WHEELS, small_chain_text, write_one_joint_pair, write_pair
 
 from smsrs_plan import cli, load_chain, plan
 from smsrs_plan.model.dynamics import momentum_maps, momentum_rate_bounds, rate_bound_geometry
@@ -177,20 +177,9 @@ def test_hold_writes_its_band_in_plan_json(hold_plan, tmp_path):
 def test_a_pair_that_cannot_be_held_is_refused_in_one_line(tmp_path):
     """One joint in all: the base's attitude is a function of that joint, so nothing holds it
     while the joint moves 40 deg."""
-    row = (
-        "alpha_deg = 0.0\na_m = 0.0\nd_m = 0.8\ntheta_offset_deg = 90.0\nq_min_deg = -90.0\n"
-        "q_max_deg = 90.0\nvelocity_max_deg_s = 10.0\nacceleration_max_deg_s2 = 5.0\n"
-        "jerk_max_deg_s3 = 10.0\n"
-    )
-    module = '[[modules]]\nname = "{}"\nside = "{}"\nlink = {}\nradius_m = 0.3464\n\n'
-    text = 'name = "one"\n\n' + module.format("base", "base", 0) + module.format("a1", "a", 1)
-    text += module.format("b1", "b", 1) + "[[side_a]]\n" + row + "\n[[side_b]]\n"
-    text += "fixed = true\nalpha_deg = 180.0\na_m = 0.0\nd_m = 0.8\ntheta_deg = 0.0\n"
-    (tmp_path / "one.toml").write_text(text)
-    for name, q in (("start", 0.0), ("goal", 40.0)):
-        (tmp_path / f"{name}.toml").write_text(f'chain = "one.toml"\nq_deg = [{q}]\n')
+    start, goal = write_one_joint_pair(tmp_path)
     with pytest.raises(PlanningError) as err:
-        plan(tmp_path / "start.toml", tmp_path / "goal.toml", base_attitude="hold")
+        plan(start, goal, base_attitude="hold")
     message = str(err.value)
     assert "\n" not in message and message.startswith("--base-attitude hold: no path holds")
     assert "the smallest largest excursion reached is" in message
