@@ -174,6 +174,22 @@ def test_keep_on_a_13_module_chain(tmp_path):
     _assert_good(chain, res, np.eye(3))
 
 
+def test_hold_on_a_13_module_chain_with_its_fewer_control_points(tmp_path):
+    """36 joints: hold's path has control_points(36) = 7 control points (10 on smsrs9), and it
+    still holds the band, certified, and is certified collision-free again here."""
+    from smsrs_plan.planning.attitude.hold import control_points, hold_attitude_path
+
+    chain = load_chain(repeated_chain(tmp_path, 13))
+    assert control_points(chain.n_joints) == 7 and control_points(24) == 10
+    q0, q1 = random_states(chain, 2, 0)
+    band = math.radians(1.0)
+    res = hold_attitude_path(chain, q0, q1, band_rad=band)
+    assert res.success, res.message
+    assert res.path.control_points_rad.shape == (7, 36)
+    assert res.band.bound_rad <= band and res.attitude_error_deg <= 1e-3
+    assert certify_spline(chain, res.path, clearance_margin_m=0.005).success
+
+
 # ---- target: a task that fixes no attitude (issue 20) ---------------------------------------
 
 

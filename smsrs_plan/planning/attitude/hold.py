@@ -37,12 +37,14 @@ from .magnus import MagnusGrid, end_rotation
 from .physics import rotation_angle_deg
 from .problem import HoldProblem
 from .smooth import base_spline, certify_spline, independent_end
+from .spline import DEGREE
 
-__all__ = ["HoldPathResult", "certify_band", "hold_attitude_path"]
+__all__ = ["HoldPathResult", "certify_band", "control_points", "hold_attitude_path"]
 
 log = logging.getLogger("smsrs_plan.attitude")
 
 BAND_RESOLUTION_RAD = 1e-9  # an interval whose excursion cannot grow by more is settled
+FREE_VARIABLES = 192  # the hold QP's size on smsrs9: 8 inner control points x 24 joints
 _GAUSS = math.sqrt(3) / 6  # a Magnus step's Gauss points: its middle ∓ h·√3/6
 _MAGNUS_C = math.sqrt(3) / 12  # θ = (u₁ + u₂)/2 + (√3/12) u₁ × u₂
 
@@ -140,6 +142,15 @@ def certify_band(chain: Chain, path, band_rad: float, *, steps: int = 512,
 # ---- the path -------------------------------------------------------------------------------
 
 
+def control_points(n_joints: int) -> int:
+    """The straight base path's control points for a chain of ``n_joints``: 10 up to smsrs9's 24
+    joints, then fewer, so that the inner ones times the joints stay near :data:`FREE_VARIABLES`
+    (7 on 36 joints, 6 from 48 on: a quintic's least). Each step's QP grows with the cube of its
+    variables, and the reaction null space (n_joints - 3 directions) leaves a longer chain room
+    enough with fewer points per joint (docs/design.md, hold)."""
+    return int(min(10, max(DEGREE + 1, 2 + round(FREE_VARIABLES / n_joints))))
+
+
 class HoldPathResult(Result):
     """Result of :func:`hold_attitude_path`.
 
@@ -164,7 +175,7 @@ def hold_attitude_path(
     waypoints_rad: np.ndarray | None = None,
     clearance_margin_m: float = 0.005,
     tol_deg: float = 1e-3,
-    n_control: int = 10,
+    n_control: int | None = None,
     n_steps: int = 64,
     n_clear: int = 192,
     time_limit_s: float = 60.0,
@@ -176,7 +187,8 @@ def hold_attitude_path(
     detour's waypoints) along which the base's attitude stays within ``band_rad`` of its start
     attitude at every s (certified) and ends within ``tol_deg`` of it, certified collision-free
     with ``clearance_margin_m`` (m) with s as its time, inside the joint limits (module
-    docstring). ``n_control`` control points of a straight base path (a detour's fit has
+    docstring). ``n_control`` control points of a straight base path (None:
+    :func:`control_points` of the chain's joints; a detour's fit has at least
     ``4·segments + 6``), ``n_steps`` Magnus steps, ``n_clear`` clearance samples; ``time_limit_s``
     bounds the whole; ``compiled`` as :func:`~.smooth.smooth_attitude_path`'s; ``start``: the
     control points (the base spline's count) to start from, e.g. the answer of a wider band.
@@ -184,6 +196,8 @@ def hold_attitude_path(
     t0 = time.perf_counter()
     deadline = t0 + float(time_limit_s)
     q0, q1 = np.asarray(q_start_rad, float), np.asarray(q_goal_rad, float)
+    if n_control is None:
+        n_control = control_points(chain.n_joints)
     with one_blas_thread(load=("scipy.linalg",)):  # bit for bit (and threads only contend)
         pb = HoldProblem(
             chain, base_spline(chain, q0, q1, waypoints_rad, n_control), band_rad=band_rad,
