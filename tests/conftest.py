@@ -107,3 +107,12 @@ def assert_within_limits():
         assert np.all(np.abs(np.diff(tr.qdd_rad_s2, axis=0)) / dt <= j * (1 + rel) + 1e-9)
 
     return check
+
+
+@pytest.fixture(scope="session")
+def film_name():
+    """The film of a plan folder on this machine: ``animation.mp4`` when matplotlib finds
+    ffmpeg, else ``animation.gif`` (output/film.py)."""
+    from matplotlib import animation
+
+    return "animation.mp4" if animation.writers.is_available("ffmpeg") else "animation.gif"

@@ -33,27 +33,27 @@ def case1_run(tmp_path_factory):
     return code, out
 
 
-def test_writes_the_six_files(case1_run):
+def test_writes_the_six_files(case1_run, film_name):
     code, out = case1_run
     assert code == 0
-    names = [
-        "animation.gif",
-        "configuration.png",
-        "plan.html",
-        "plan.json",
-        "trajectory.csv",
-        "trajectory.png",
-    ]
+    names = sorted(
+        [film_name, "configuration.png", "plan.html", "plan.json", "trajectory.csv",
+         "trajectory.png"]
+    )  # fmt: skip
     assert sorted(p.name for p in out.iterdir()) == names
     assert sorted(json.loads((out / "plan.json").read_text())["files"]) == names
-    assert (out / "animation.gif").read_bytes()[:6] == b"GIF89a"
+    data = (out / film_name).read_bytes()
+    if film_name == "animation.gif":
+        assert data[:6] == b"GIF89a"
+    else:
+        assert data[4:8] == b"ftyp"  # an MP4's first box
 
 
-def test_no_animation_skips_the_film(tmp_path):
+def test_no_animation_skips_the_film(tmp_path, film_name):
     out = tmp_path / "still"
     assert cli.main(["plan", "--from", "current", "--to", "case3", "--out", str(out), *FAST]) == 0
-    assert "animation.gif" not in {p.name for p in out.iterdir()}
-    assert "animation.gif" not in json.loads((out / "plan.json").read_text())["files"]
+    assert not {p.name for p in out.iterdir()} & {"animation.gif", "animation.mp4"}
+    assert film_name not in json.loads((out / "plan.json").read_text())["files"]
 
 
 def test_pngs_are_images_of_the_expected_size(case1_run):

@@ -34,12 +34,12 @@ def running_drawers(monkeypatch):
     drawers.stop_drawers()
 
 
-def test_the_drawers_give_the_bytes_this_process_draws(short_plan, running_drawers):
+def test_the_drawers_give_the_bytes_this_process_draws(short_plan, running_drawers, film_name):
     assert running_drawers == 2  # this machine has two cores or more
     by_drawers = drawers.render_files(short_plan)
     drawers.stop_drawers()
     here = drawers.render_files(short_plan)
-    assert list(by_drawers) == ["configuration.png", "trajectory.png", "animation.gif"]
+    assert list(by_drawers) == ["configuration.png", "trajectory.png", film_name]
     assert by_drawers == here
     without_film = drawers.render_files(short_plan, animation=False)
     assert list(without_film) == ["configuration.png", "trajectory.png"]
@@ -77,7 +77,7 @@ def test_warnings_of_a_drawer_reach_the_caller(short_plan, running_drawers):
     assert any("Glyph" in str(w.message) for w in caught)
 
 
-def test_scenes_are_plain_data_and_drawing_needs_no_solver(short_plan, tmp_path):
+def test_scenes_are_plain_data_and_drawing_needs_no_solver(short_plan, tmp_path, film_name):
     """The drawers import matplotlib and Pillow, never casadi: a scene unpickles and draws in a
     process that has not imported the model."""
     path = tmp_path / "scenes.pkl"
@@ -95,7 +95,7 @@ def test_scenes_are_plain_data_and_drawing_needs_no_solver(short_plan, tmp_path)
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split("]")[1].split() == ["False", "False"], out.stdout
-    assert "'animation.gif'" in out.stdout
+    assert f"'{film_name}'" in out.stdout
 
 
 def test_the_drawers_import_this_smsrs_plan():
